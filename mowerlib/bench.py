@@ -1,0 +1,93 @@
+"""Throughput benchmarks (`mowerlib bench sim`): figures to report, never timed tests."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+
+__all__ = ["bench_sim", "pin_to_one_core"]
+
+
+def pin_to_one_core() -> int | None:
+    """Restrict this process to one CPU (the issue's "on one core"); returns the CPU or None."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpu = sorted(os.sched_getaffinity(0))[-1]
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
+def _rate(fn, count: int, repeats: int = 3) -> float:
+    """Best of `repeats` timings of fn() that performs `count` units: units per second."""
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return count / best
+
+
+def bench_sim(seconds_scale: float = 1.0, seed: int = 0) -> dict:
+    """Single-env steps/s, vector-env env-steps/s at 1, 64 and 1024 envs, sim render fps."""
+    from mowerlib.sim import MowerDockingEnv, MowerDockingVectorEnv
+
+    cpu = pin_to_one_core()
+    rng = np.random.default_rng(seed)
+    results: dict = {}
+
+    env = MowerDockingEnv()
+    n_actions = env.action_space.n
+    n_single = int(60_000 * seconds_scale)
+    actions = rng.integers(0, n_actions, size=n_single).tolist()
+    env.reset(seed=seed)
+
+    def run_single() -> None:
+        step, reset = env.step, env.reset
+        for a in actions:
+            _, _, terminated, _, _ = step(a)
+            if terminated:
+                reset()
+
+    results["single_env_steps_per_s"] = _rate(run_single, n_single)
+
+    results["vector_env_steps_per_s"] = {}
+    for num_envs in (1, 64, 1024):
+        venv = MowerDockingVectorEnv(num_envs=num_envs)
+        venv.reset(seed=seed)
+        budget = 300_000 if num_envs > 1 else 20_000  # env-steps per timing
+        n_steps = max(50, int(budget * seconds_scale / num_envs))
+        batch = rng.integers(0, n_actions, size=(n_steps, num_envs))
+
+        def run_vector(venv=venv, batch=batch) -> None:
+            for a in batch:
+                venv.step(a)
+
+        results["vector_env_steps_per_s"][str(num_envs)] = _rate(run_vector, n_steps * num_envs)
+
+    renderer = env.renderer
+    n_frames = int(40_000 * seconds_scale)
+    low, high = env.config.start_low_high()
+    poses = rng.uniform(low, high, size=(n_frames, 3)).tolist()
+    out = np.empty((env.geometry.config.image_height, env.geometry.config.image_width, 3), np.uint8)
+
+    def run_render() -> None:
+        render = renderer.render
+        for x, y, th in poses:
+            render(x, y, th, out=out)
+
+    results["render_fps"] = _rate(run_render, n_frames)
+    results["render_resolution"] = [
+        env.geometry.config.image_width,
+        env.geometry.config.image_height,
+    ]
+    results["machine"] = {
+        "cpu_pinned": cpu,
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "processor": platform.processor() or platform.machine(),
+    }
+    return results

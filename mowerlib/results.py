@@ -1,0 +1,55 @@
+"""Where results go, and writing them so a crash never leaves a half-written file."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PROJECT_ROOT", "results_dir", "write_json_atomic", "to_jsonable"]
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def results_dir(path: str | os.PathLike | None = None) -> Path:
+    """`path`, or the project's `results/` when None; created if missing."""
+    out = Path(path) if path is not None else PROJECT_ROOT / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "figures").mkdir(exist_ok=True)
+    return out
+
+
+def to_jsonable(value: Any) -> Any:
+    """numpy scalars and arrays, tuples and paths → plain JSON types, recursively."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
+    """Write `data` as indented JSON via a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path

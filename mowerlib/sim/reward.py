@@ -1,0 +1,148 @@
+"""The paper's four-phase curriculum reward, returned as named terms.
+
+For phase i with constants (c1, c2) and bonus R (Section III-B of the paper):
+
+- Y ≥ 1 m and |u1|, |u2| < c1:    R
+- Y ≥ 1 m and |u1|, |u2| < 2·c1:  0
+- otherwise (every other step, the final one included):
+      −(10·|v1 − v1⁰| + 10·|v2 − v2⁰| + c2·|u1| + c2·|u2|)
+
+where v1⁰, v2⁰ are the markers' v at the target pose. The reward depends only on the reading
+after the step and on how the episode ended there (`EndKind`), so stored transitions can be
+relabelled when the phase changes.
+
+One term is ours, not the paper's: `failure`, a one-off penalty when an episode ends because
+a marker left the image or the mower left the workspace. Without it, leaving the image early
+ends the stream of per-step penalties and becomes the best "policy" a learner can find (the
+paper's hardware runs had no such exit). Set `failure_penalty=0` for the paper's reward alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "CurriculumPhase",
+    "PAPER_PHASES",
+    "RewardConfig",
+    "EndKind",
+    "REWARD_TERMS",
+    "curriculum_reward",
+    "curriculum_reward_one",
+]
+
+
+@dataclass(frozen=True)
+class CurriculumPhase:
+    """Constants of one curriculum phase."""
+
+    c1: float  # normalized |u| below which a stop earns the bonus (2·c1: no penalty)
+    c2: float  # weight of the lateral terms c2·|u1| + c2·|u2|
+    dock_reward: float  # R, the bonus for a stop with |u1|, |u2| < c1
+
+
+PAPER_PHASES: tuple[CurriculumPhase, ...] = (
+    CurriculumPhase(c1=0.05, c2=2.0, dock_reward=0.0),
+    CurriculumPhase(c1=0.05, c2=5.0, dock_reward=150.0),
+    CurriculumPhase(c1=0.02, c2=5.0, dock_reward=150.0),
+    CurriculumPhase(c1=0.02, c2=10.0, dock_reward=150.0),
+)
+
+REWARD_TERMS = ("dock", "v1_tracking", "v2_tracking", "u1_centering", "u2_centering", "failure")
+
+
+class EndKind:
+    """How a step ended the episode; stored with each transition for relabelling."""
+
+    RUNNING = 0  # not ended (a time-limit truncation also stores RUNNING: it is not an outcome)
+    DOCKED = 1  # Y ≥ 1 m
+    FAILED = 2  # a marker left the image or the mower left the workspace
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the curriculum reward; the paper's values by default."""
+
+    phases: tuple[CurriculumPhase, ...] = field(default=PAPER_PHASES)
+    tracking_weight: float = 10.0  # the paper's 10 in 10·|v − v⁰|
+    failure_penalty: float = (
+        300.0  # ours (see module doc); exceeds the penalties of a slow approach
+    )
+
+    def phase(self, curriculum_phase: int) -> CurriculumPhase:
+        """The constants of phase 1..len(phases); a clear error for anything else."""
+        n = len(self.phases)
+        if (
+            isinstance(curriculum_phase, bool)
+            or not isinstance(curriculum_phase, int | np.integer)
+            or not 1 <= curriculum_phase <= n
+        ):
+            raise ValueError(
+                f"curriculum_phase must be an integer in 1..{n}, got {curriculum_phase!r}"
+            )
+        return self.phases[int(curriculum_phase) - 1]
+
+
+def curriculum_reward(
+    readings: np.ndarray,
+    end_kind: np.ndarray,
+    phase: CurriculumPhase,
+    target_v: tuple[float, float],
+    config: RewardConfig,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Batched reward: readings (N, 4) as (u1, v1, u2, v2), end_kind (N,) → reward (N,), terms."""
+    readings = np.asarray(readings, dtype=float)
+    end_kind = np.asarray(end_kind)
+    u1, v1, u2, v2 = readings[:, 0], readings[:, 1], readings[:, 2], readings[:, 3]
+    docked = end_kind == EndKind.DOCKED
+    worst_u = np.maximum(np.abs(u1), np.abs(u2))
+    bonus = docked & (worst_u < phase.c1)
+    neutral = docked & (worst_u < 2 * phase.c1)  # includes `bonus`
+    penalized = ~neutral
+    w = config.tracking_weight
+    terms = {
+        "dock": np.where(bonus, phase.dock_reward, 0.0),
+        "v1_tracking": np.where(penalized, -w * np.abs(v1 - target_v[0]), 0.0),
+        "v2_tracking": np.where(penalized, -w * np.abs(v2 - target_v[1]), 0.0),
+        "u1_centering": np.where(penalized, -phase.c2 * np.abs(u1), 0.0),
+        "u2_centering": np.where(penalized, -phase.c2 * np.abs(u2), 0.0),
+        "failure": np.where(end_kind == EndKind.FAILED, -config.failure_penalty, 0.0),
+    }
+    reward = terms["dock"] + terms["v1_tracking"] + terms["v2_tracking"]
+    reward = reward + terms["u1_centering"] + terms["u2_centering"] + terms["failure"]
+    return reward, terms
+
+
+def curriculum_reward_one(
+    reading: tuple[float, float, float, float],
+    end_kind: int,
+    phase: CurriculumPhase,
+    target_v: tuple[float, float],
+    config: RewardConfig,
+) -> tuple[float, dict[str, float]]:
+    """The same reward for one step, in pure Python (the single env's fast path)."""
+    u1, v1, u2, v2 = reading
+    worst_u = max(abs(u1), abs(u2))
+    docked = end_kind == EndKind.DOCKED
+    dock = v1t = v2t = u1c = u2c = 0.0
+    if docked and worst_u < 2 * phase.c1:
+        if worst_u < phase.c1:
+            dock = phase.dock_reward
+    else:
+        w = config.tracking_weight
+        v1t = -w * abs(v1 - target_v[0])
+        v2t = -w * abs(v2 - target_v[1])
+        u1c = -phase.c2 * abs(u1)
+        u2c = -phase.c2 * abs(u2)
+    failure = -config.failure_penalty if end_kind == EndKind.FAILED else 0.0
+    terms = {
+        "dock": dock,
+        "v1_tracking": v1t,
+        "v2_tracking": v2t,
+        "u1_centering": u1c,
+        "u2_centering": u2c,
+        "failure": failure,
+    }
+    return dock + v1t + v2t + u1c + u2c + failure, terms

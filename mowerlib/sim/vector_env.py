@@ -1,0 +1,206 @@
+"""The docking environment vectorized with numpy: N mowers stepped as arrays.
+
+Same dynamics, readings, terminations and rewards as `MowerDockingEnv` (tested step for
+step), with the geometry observation source only (the training fast path). Autoreset is
+`SAME_STEP`: when a sub-env ends, `step` returns the first observation of its next episode
+and puts the final one in `info["final_obs"]` (rows valid where `info["_final_obs"]`), with
+the final true pose in `info["final_pose"]`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from mowerlib.geometry import Geometry
+from mowerlib.sim.config import DockingConfig
+from mowerlib.sim.env import HISTORY_LENGTH, MAX_EPISODE_STEPS, READING_SIZE, check_pose_option
+from mowerlib.sim.kinematics import step_unicycle
+from mowerlib.sim.reward import EndKind, curriculum_reward
+
+__all__ = ["MowerDockingVectorEnv"]
+
+
+class MowerDockingVectorEnv(VectorEnv):
+    """`num_envs` docking envs in lockstep; see `MowerDockingEnv` for the specification.
+
+    `info` (arrays over sub-envs): `pose` (N, 3) true pose after the step (before autoreset),
+    `readings` (N, 4), `reward_terms` (name → (N,)), `end_kind` (N,), `final_obs` (N, 12) and
+    its mask `_final_obs`, `final_pose` (N, 3), `episode_steps` (N,) at the end.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 5,
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
+        curriculum_phase: int = 1,
+        config: DockingConfig | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(max_episode_steps, int | np.integer) or max_episode_steps < 1:
+            raise ValueError(
+                f"max_episode_steps must be a positive integer, got {max_episode_steps!r}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config = config if config is not None else DockingConfig()
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_mode = render_mode
+        self.geometry = Geometry(self.config.geometry)
+        self._phase_params = self.config.reward.phase(curriculum_phase)
+        self._curriculum_phase = int(curriculum_phase)
+
+        table = self.config.action_array
+        self._v_table, self._w_table = table[:, 0].copy(), table[:, 1].copy()
+        self.single_action_space = spaces.Discrete(len(table))
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        size = HISTORY_LENGTH * READING_SIZE
+        self.single_observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+        tr = self.geometry.target_readings
+        self._target_v = (float(tr[1]), float(tr[3]))
+        self._target_y = float(self.geometry.target_pose[1])
+        n = self.num_envs
+        self._x, self._y, self._th = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._obs = np.zeros((n, size), dtype=np.float32)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._start_low, self._start_high = self.config.start_low_high()
+        self._fixed_start: np.ndarray | None = None
+
+    @property
+    def curriculum_phase(self) -> int:
+        return self._curriculum_phase
+
+    @curriculum_phase.setter
+    def curriculum_phase(self, phase: int) -> None:
+        self._phase_params = self.config.reward.phase(phase)
+        self._curriculum_phase = int(phase)
+
+    def reset(
+        self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env. `options`: `pose` — (x m, y m, θ deg) for all, or (N, 3), used
+        for this and every autoreset; `phase` — the curriculum phase from now on."""
+        if isinstance(seed, list):
+            raise ValueError("seed must be one int (or None) seeding the whole vector env")
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"pose", "phase"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
+        if "phase" in options:
+            self.curriculum_phase = options["phase"]
+        if options.get("pose") is not None:
+            poses = check_pose_option(options["pose"], self.config, self.geometry)
+            if len(poses) not in (1, self.num_envs):
+                raise ValueError(
+                    f"options['pose'] must give 1 or num_envs={self.num_envs} poses, "
+                    f"got {len(poses)}"
+                )
+            self._fixed_start = np.broadcast_to(poses, (self.num_envs, 3)).copy()
+        else:
+            self._fixed_start = None
+        all_envs = np.ones(self.num_envs, dtype=bool)
+        self._restart(all_envs)
+        return self._obs.copy(), {"pose": np.stack([self._x, self._y, self._th], axis=1)}
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        actions = self._check_actions(actions)
+        cfg = self.config
+        x, y, th = step_unicycle(
+            self._x, self._y, self._th, self._v_table[actions], self._w_table[actions], cfg.dt_s
+        )
+        readings, in_view = self._read(x, y, th)  # (N, 4), (N,)
+
+        docked = y >= self._target_y
+        failed = ~in_view | (x < cfg.workspace_x_m[0]) | (x > cfg.workspace_x_m[1])
+        failed |= (y < cfg.workspace_y_min_m) | (np.abs(th) > cfg.max_heading_rad)
+        failed &= ~docked
+        end_kind = np.where(docked, EndKind.DOCKED, np.where(failed, EndKind.FAILED, 0))
+        reward, terms = curriculum_reward(
+            readings, end_kind, self._phase_params, self._target_v, cfg.reward
+        )
+        self._steps += 1
+        terminated = docked | failed
+        truncated = ~terminated & (self._steps >= self.max_episode_steps)
+
+        obs = self._obs
+        obs[:, :-READING_SIZE] = obs[:, READING_SIZE:]
+        obs[:, -READING_SIZE:] = readings
+        self._x, self._y, self._th = x, y, th
+        pose = np.stack([x, y, th], axis=1)  # (N, 3)
+        info: dict[str, Any] = {
+            "pose": pose,
+            "readings": readings,
+            "reward_terms": terms,
+            "end_kind": end_kind,
+        }
+        done = terminated | truncated
+        if done.any():
+            info["final_obs"] = obs.copy()
+            info["_final_obs"] = done
+            info["final_pose"] = pose
+            info["episode_steps"] = self._steps.copy()
+            self._restart(done)
+        return obs.copy(), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """The camera image of sub-env 0."""
+        if self.render_mode is None:
+            return None
+        from mowerlib.sim.render import SimRenderer
+
+        return SimRenderer(self.geometry).render(self._x[0], self._y[0], self._th[0])
+
+    # ------------------------------------------------------------------ internals
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        a = np.asarray(actions)
+        n_actions = len(self._v_table)
+        if a.shape != (self.num_envs,) or a.dtype.kind not in "iu":
+            raise ValueError(
+                f"actions must be an integer array of shape ({self.num_envs},), got "
+                f"{a.dtype} {a.shape}"
+            )
+        if a.min() < 0 or a.max() >= n_actions:
+            bad = a[(a < 0) | (a >= n_actions)][0]
+            raise ValueError(f"actions must be indices in 0..{n_actions - 1}, got {bad}")
+        return a
+
+    def _read(self, x: np.ndarray, y: np.ndarray, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        boxes = self.geometry.marker_boxes_planar(x, y, th)  # (4, 2, N): u_min, v_min, u_max, v_max
+        lo = np.minimum(np.minimum(boxes[0, 0], boxes[0, 1]), np.minimum(boxes[1, 0], boxes[1, 1]))
+        hi = np.maximum(np.maximum(boxes[2, 0], boxes[2, 1]), np.maximum(boxes[3, 0], boxes[3, 1]))
+        in_view = (lo >= -1.0) & (hi <= 1.0)  # (N,)
+        centers = (boxes[:2] + boxes[2:]) * 0.5  # (u|v, marker, N)
+        readings = np.empty((len(x), READING_SIZE))
+        readings[:, 0::2] = centers[0].T  # u1, u2
+        readings[:, 1::2] = centers[1].T  # v1, v2
+        np.clip(readings, -1.0, 1.0, out=readings)
+        return readings, in_view
+
+    def _restart(self, mask: np.ndarray) -> None:
+        n = int(mask.sum())
+        if self._fixed_start is not None:
+            new = self._fixed_start[mask]
+        else:
+            new = self.np_random.uniform(self._start_low, self._start_high, size=(n, 3))
+        self._x[mask], self._y[mask], self._th[mask] = new[:, 0], new[:, 1], new[:, 2]
+        readings, _ = self._read(new[:, 0], new[:, 1], new[:, 2])
+        self._obs[mask] = np.tile(readings, HISTORY_LENGTH)
+        self._steps[mask] = 0

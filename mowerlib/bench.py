@@ -11,13 +11,17 @@ import numpy as np
 __all__ = ["bench_sim", "pin_to_one_core"]
 
 
-def pin_to_one_core() -> int | None:
-    """Restrict this process to one CPU (the issue's "on one core"); returns the CPU or None."""
+def pin_to_one_core() -> tuple[int | None, set[int] | None]:
+    """Restrict this process to one CPU (the issue's "on one core").
+
+    Returns (the CPU, the previous affinity to restore), or (None, None) where unsupported.
+    """
     if not hasattr(os, "sched_setaffinity"):
-        return None
-    cpu = sorted(os.sched_getaffinity(0))[-1]
+        return None, None
+    previous = os.sched_getaffinity(0)
+    cpu = sorted(previous)[-1]
     os.sched_setaffinity(0, {cpu})
-    return cpu
+    return cpu, previous
 
 
 def _rate(fn, count: int, repeats: int = 3) -> float:
@@ -31,10 +35,21 @@ def _rate(fn, count: int, repeats: int = 3) -> float:
 
 
 def bench_sim(seconds_scale: float = 1.0, seed: int = 0) -> dict:
-    """Single-env steps/s, vector-env env-steps/s at 1, 64 and 1024 envs, sim render fps."""
+    """Single-env steps/s, vector-env env-steps/s at 1, 64 and 1024 envs, sim render fps.
+
+    Pinned to one core while it runs (the process's affinity is restored afterwards).
+    """
+    cpu, previous_affinity = pin_to_one_core()
+    try:
+        return _bench_sim(seconds_scale, seed, cpu)
+    finally:
+        if previous_affinity is not None:
+            os.sched_setaffinity(0, previous_affinity)
+
+
+def _bench_sim(seconds_scale: float, seed: int, cpu: int | None) -> dict:
     from mowerlib.sim import MowerDockingEnv, MowerDockingVectorEnv
 
-    cpu = pin_to_one_core()
     rng = np.random.default_rng(seed)
     results: dict = {}
 

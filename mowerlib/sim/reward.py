@@ -30,6 +30,7 @@ __all__ = [
     "EndKind",
     "REWARD_TERMS",
     "curriculum_reward",
+    "curriculum_reward_planar",
     "curriculum_reward_one",
 ]
 
@@ -94,24 +95,39 @@ def curriculum_reward(
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Batched reward: readings (N, 4) as (u1, v1, u2, v2), end_kind (N,) → reward (N,), terms."""
     readings = np.asarray(readings, dtype=float)
+    if readings.ndim != 2 or readings.shape[1] != 4:
+        raise ValueError(f"readings must have shape (N, 4), got {readings.shape}")
+    planar = np.ascontiguousarray(readings.T)  # (4, N)
+    return curriculum_reward_planar(planar, end_kind, phase, target_v, config)
+
+
+def curriculum_reward_planar(
+    readings: np.ndarray,
+    end_kind: np.ndarray,
+    phase: CurriculumPhase,
+    target_v: tuple[float, float],
+    config: RewardConfig,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The same with readings as rows (u1, v1, u2, v2) × N (contiguous rows run faster)."""
+    u1, v1, u2, v2 = readings
     end_kind = np.asarray(end_kind)
-    u1, v1, u2, v2 = readings[:, 0], readings[:, 1], readings[:, 2], readings[:, 3]
+    abs_u1, abs_u2 = np.abs(u1), np.abs(u2)
     docked = end_kind == EndKind.DOCKED
-    worst_u = np.maximum(np.abs(u1), np.abs(u2))
+    worst_u = np.maximum(abs_u1, abs_u2)
     bonus = docked & (worst_u < phase.c1)
     neutral = docked & (worst_u < 2 * phase.c1)  # includes `bonus`
-    penalized = ~neutral
+    keep = (~neutral).astype(float)  # 1 where the penalty applies
     w = config.tracking_weight
     terms = {
-        "dock": np.where(bonus, phase.dock_reward, 0.0),
-        "v1_tracking": np.where(penalized, -w * np.abs(v1 - target_v[0]), 0.0),
-        "v2_tracking": np.where(penalized, -w * np.abs(v2 - target_v[1]), 0.0),
-        "u1_centering": np.where(penalized, -phase.c2 * np.abs(u1), 0.0),
-        "u2_centering": np.where(penalized, -phase.c2 * np.abs(u2), 0.0),
-        "failure": np.where(end_kind == EndKind.FAILED, -config.failure_penalty, 0.0),
+        "dock": bonus * phase.dock_reward,
+        "v1_tracking": np.abs(v1 - target_v[0]) * (-w * keep),
+        "v2_tracking": np.abs(v2 - target_v[1]) * (-w * keep),
+        "u1_centering": abs_u1 * (-phase.c2 * keep),
+        "u2_centering": abs_u2 * (-phase.c2 * keep),
+        "failure": (end_kind == EndKind.FAILED) * -config.failure_penalty,
     }
     reward = terms["dock"] + terms["v1_tracking"] + terms["v2_tracking"]
-    reward = reward + terms["u1_centering"] + terms["u2_centering"] + terms["failure"]
+    reward += terms["u1_centering"] + terms["u2_centering"] + terms["failure"]
     return reward, terms
 
 

@@ -5,6 +5,10 @@ step), with the geometry observation source only (the training fast path). Autor
 `SAME_STEP`: when a sub-env ends, `step` returns the first observation of its next episode
 and puts the final one in `info["final_obs"]` (rows valid where `info["_final_obs"]`), with
 the final true pose in `info["final_pose"]`.
+
+Throughput notes: state is kept as separate contiguous (N,) arrays and geometry runs with the
+batch axis last (numpy is several times slower on short strided inner axes); random start
+poses are drawn in blocks together with their first observations.
 """
 
 from __future__ import annotations
@@ -19,8 +23,7 @@ from gymnasium.vector.utils import batch_space
 from mowerlib.geometry import Geometry
 from mowerlib.sim.config import DockingConfig
 from mowerlib.sim.env import HISTORY_LENGTH, MAX_EPISODE_STEPS, READING_SIZE, check_pose_option
-from mowerlib.sim.kinematics import step_unicycle
-from mowerlib.sim.reward import EndKind, curriculum_reward
+from mowerlib.sim.reward import EndKind, curriculum_reward_planar
 
 __all__ = ["MowerDockingVectorEnv"]
 
@@ -64,7 +67,13 @@ class MowerDockingVectorEnv(VectorEnv):
         self._curriculum_phase = int(curriculum_phase)
 
         table = self.config.action_array
-        self._v_table, self._w_table = table[:, 0].copy(), table[:, 1].copy()
+        # per-action constants of the exact arc step (mowerlib.sim.kinematics):
+        # chord = v·dt·sinc(ω·dt/2), half turn ω·dt/2, turn ω·dt
+        dt = self.config.dt_s
+        self._half_turn = table[:, 1] * (dt / 2)
+        self._chord = table[:, 0] * dt * np.sinc(self._half_turn / np.pi)
+        self._turn = table[:, 1] * dt
+        self._n_actions = len(table)
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         size = HISTORY_LENGTH * READING_SIZE
@@ -76,10 +85,14 @@ class MowerDockingVectorEnv(VectorEnv):
         self._target_y = float(self.geometry.target_pose[1])
         n = self.num_envs
         self._x, self._y, self._th = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._obs = np.zeros((n, size), dtype=np.float32)
+        self._hist = np.zeros((size, n), dtype=np.float32)  # observation history, batch axis last
         self._steps = np.zeros(n, dtype=np.int64)
         self._start_low, self._start_high = self.config.start_low_high()
         self._fixed_start: np.ndarray | None = None
+        self._fixed_obs: np.ndarray | None = None
+        self._pool_size = max(4096, 4 * n)
+        self._pool_pose = np.zeros((0, 3))
+        self._pool_obs = np.zeros((size, 0), dtype=np.float32)  # (12, K)
 
     @property
     def curriculum_phase(self) -> int:
@@ -112,37 +125,42 @@ class MowerDockingVectorEnv(VectorEnv):
                     f"got {len(poses)}"
                 )
             self._fixed_start = np.broadcast_to(poses, (self.num_envs, 3)).copy()
+            self._fixed_obs = self._first_obs(self._fixed_start)
         else:
-            self._fixed_start = None
-        all_envs = np.ones(self.num_envs, dtype=bool)
-        self._restart(all_envs)
-        return self._obs.copy(), {"pose": np.stack([self._x, self._y, self._th], axis=1)}
+            self._fixed_start = self._fixed_obs = None
+        self._pool_pose, self._pool_obs = self._pool_pose[:0], self._pool_obs[:, :0]
+        self._restart(np.ones(self.num_envs, dtype=bool))
+        return self._hist.T.copy(), {"pose": np.stack([self._x, self._y, self._th], axis=1)}
 
     def step(
         self, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         actions = self._check_actions(actions)
         cfg = self.config
-        x, y, th = step_unicycle(
-            self._x, self._y, self._th, self._v_table[actions], self._w_table[actions], cfg.dt_s
-        )
-        readings, in_view = self._read(x, y, th)  # (N, 4), (N,)
+        chord = self._chord[actions]
+        mid = self._th + self._half_turn[actions]
+        x = self._x - chord * np.sin(mid)
+        y = self._y + chord * np.cos(mid)
+        th = self._th + self._turn[actions]
+        planar, in_view = self._read_planar(x, y, th)  # (4, N) rows u1, v1, u2, v2; (N,)
 
         docked = y >= self._target_y
         failed = ~in_view | (x < cfg.workspace_x_m[0]) | (x > cfg.workspace_x_m[1])
         failed |= (y < cfg.workspace_y_min_m) | (np.abs(th) > cfg.max_heading_rad)
         failed &= ~docked
         end_kind = np.where(docked, EndKind.DOCKED, np.where(failed, EndKind.FAILED, 0))
-        reward, terms = curriculum_reward(
-            readings, end_kind, self._phase_params, self._target_v, cfg.reward
+        reward, terms = curriculum_reward_planar(
+            planar, end_kind, self._phase_params, self._target_v, cfg.reward
         )
         self._steps += 1
         terminated = docked | failed
         truncated = ~terminated & (self._steps >= self.max_episode_steps)
 
-        obs = self._obs
-        obs[:, :-READING_SIZE] = obs[:, READING_SIZE:]
-        obs[:, -READING_SIZE:] = readings
+        readings = planar.T  # (N, 4)
+        hist = self._hist  # (12, N): shift the history by one reading, newest last
+        hist[:-READING_SIZE] = hist[READING_SIZE:]
+        hist[-READING_SIZE:] = planar
+        obs = hist.T.copy()  # (N, 12)
         self._x, self._y, self._th = x, y, th
         pose = np.stack([x, y, th], axis=1)  # (N, 3)
         info: dict[str, Any] = {
@@ -153,12 +171,13 @@ class MowerDockingVectorEnv(VectorEnv):
         }
         done = terminated | truncated
         if done.any():
-            info["final_obs"] = obs.copy()
+            info["final_obs"] = obs
             info["_final_obs"] = done
             info["final_pose"] = pose
             info["episode_steps"] = self._steps.copy()
             self._restart(done)
-        return obs.copy(), reward, terminated, truncated, info
+            obs = hist.T.copy()
+        return obs, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """The camera image of sub-env 0."""
@@ -171,7 +190,7 @@ class MowerDockingVectorEnv(VectorEnv):
     # ------------------------------------------------------------------ internals
     def _check_actions(self, actions: Any) -> np.ndarray:
         a = np.asarray(actions)
-        n_actions = len(self._v_table)
+        n_actions = self._n_actions
         if a.shape != (self.num_envs,) or a.dtype.kind not in "iu":
             raise ValueError(
                 f"actions must be an integer array of shape ({self.num_envs},), got "
@@ -182,25 +201,41 @@ class MowerDockingVectorEnv(VectorEnv):
             raise ValueError(f"actions must be indices in 0..{n_actions - 1}, got {bad}")
         return a
 
-    def _read(self, x: np.ndarray, y: np.ndarray, th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _read_planar(
+        self, x: np.ndarray, y: np.ndarray, th: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Readings as rows (u1, v1, u2, v2) × N clipped to [-1, 1], and whether in view (N,)."""
         boxes = self.geometry.marker_boxes_planar(x, y, th)  # (4, 2, N): u_min, v_min, u_max, v_max
         lo = np.minimum(np.minimum(boxes[0, 0], boxes[0, 1]), np.minimum(boxes[1, 0], boxes[1, 1]))
         hi = np.maximum(np.maximum(boxes[2, 0], boxes[2, 1]), np.maximum(boxes[3, 0], boxes[3, 1]))
-        in_view = (lo >= -1.0) & (hi <= 1.0)  # (N,)
+        in_view = (lo >= -1.0) & (hi <= 1.0)
         centers = (boxes[:2] + boxes[2:]) * 0.5  # (u|v, marker, N)
-        readings = np.empty((len(x), READING_SIZE))
-        readings[:, 0::2] = centers[0].T  # u1, u2
-        readings[:, 1::2] = centers[1].T  # v1, v2
-        np.clip(readings, -1.0, 1.0, out=readings)
-        return readings, in_view
+        planar = centers.transpose(1, 0, 2).reshape(READING_SIZE, len(x))  # (marker·uv, N)
+        np.clip(planar, -1.0, 1.0, out=planar)
+        return planar, in_view
+
+    def _first_obs(self, poses: np.ndarray) -> np.ndarray:
+        """The history at reset for poses (K, 3), as (12, K): the first reading three times."""
+        planar, _ = self._read_planar(poses[:, 0], poses[:, 1], poses[:, 2])
+        return np.tile(planar, (HISTORY_LENGTH, 1)).astype(np.float32)
+
+    def _draw_starts(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """k start poses from the paper's distribution, with their first observations."""
+        if len(self._pool_pose) < k:
+            size = max(self._pool_size, k)
+            new = self.np_random.uniform(self._start_low, self._start_high, size=(size, 3))
+            self._pool_pose = np.concatenate([self._pool_pose, new])
+            self._pool_obs = np.concatenate([self._pool_obs, self._first_obs(new)], axis=1)
+        pose, obs = self._pool_pose[:k], self._pool_obs[:, :k]
+        self._pool_pose, self._pool_obs = self._pool_pose[k:], self._pool_obs[:, k:]
+        return pose, obs
 
     def _restart(self, mask: np.ndarray) -> None:
-        n = int(mask.sum())
+        idx = np.flatnonzero(mask)
         if self._fixed_start is not None:
-            new = self._fixed_start[mask]
+            pose, obs = self._fixed_start[idx], self._fixed_obs[:, idx]
         else:
-            new = self.np_random.uniform(self._start_low, self._start_high, size=(n, 3))
-        self._x[mask], self._y[mask], self._th[mask] = new[:, 0], new[:, 1], new[:, 2]
-        readings, _ = self._read(new[:, 0], new[:, 1], new[:, 2])
-        self._obs[mask] = np.tile(readings, HISTORY_LENGTH)
-        self._steps[mask] = 0
+            pose, obs = self._draw_starts(len(idx))
+        self._x[idx], self._y[idx], self._th[idx] = pose[:, 0], pose[:, 1], pose[:, 2]
+        self._hist[:, idx] = obs
+        self._steps[idx] = 0

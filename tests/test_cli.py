@@ -1,0 +1,22 @@
+import json
+
+import pytest
+
+from mowerlib.cli import main
+
+
+def test_bench_sim_writes_the_documented_keys(tmp_path):
+    path = tmp_path / "sub" / "sim.json"
+    assert main(["bench", "sim", "--json", str(path), "--scale", "0.01"]) == 0
+    data = json.loads(path.read_text())
+    assert data["single_env_steps_per_s"] > 0 and data["render_fps"] > 0
+    assert set(data["vector_env_steps_per_s"]) == {"1", "64", "1024"}
+    assert all(v > 0 for v in data["vector_env_steps_per_s"].values())
+
+
+def test_bad_arguments_are_rejected(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "sim", "--json", str(tmp_path / "x.json"), "--scale", "-1"])
+    assert "--scale must be > 0, got -1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["frobnicate"])

@@ -1,0 +1,156 @@
+"""Double DQN (Algorithm 1 of the paper): one online and one soft-updated target network.
+
+Read top to bottom: the config, the target (the one line that makes it double), the update,
+the soft update, ε-greedy acting. Rewards are stored in the env's units and multiplied by
+`reward_scale` here, inside the learner: the paper's per-step penalty is 10–20 at the start
+of an episode and returns reach −1000, so unscaled Q targets would be in the hundreds and the
+Huber loss would sit in its linear (clipped-gradient) regime for most of training. Scaling by
+0.01 keeps Q in O(1–10) without changing which policy is optimal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mowerlib.agent.network import QNetwork
+from mowerlib.agent.replay import ReplayBatch
+
+__all__ = ["DQNConfig", "DoubleDQN", "double_dqn_target", "soft_update", "epsilon_at"]
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    """Hyperparameters of the Double DQN learner (CleanRL style: one line of doc each)."""
+
+    gamma: float = 0.99
+    """the discount factor γ"""
+    learning_rate: float = 1e-3
+    """Adam's learning rate"""
+    batch_size: int = 512
+    """transitions per update step"""
+    tau: float = 0.005
+    """soft target update θ' ← τθ + (1 − τ)θ' after every update step"""
+    huber_delta: float = 1.0
+    """the Huber loss's switch from quadratic to linear, in scaled-reward units"""
+    max_grad_norm: float = 10.0
+    """gradient-norm clipping of each update"""
+    reward_scale: float = 0.01
+    """rewards are multiplied by this inside the learner (see the module doc)"""
+    buffer_size: int = 1_000_000
+    """replay buffer capacity, transitions"""
+    learning_starts: int = 20_000
+    """transitions collected with ε = 1 before the first update"""
+    updates_per_step: int = 1
+    """update steps per vector-env step (the replay ratio is this × batch_size / num_envs)"""
+    epsilon_start: float = 1.0
+    """ε of the ε-greedy behaviour policy at the first step"""
+    epsilon_end: float = 0.02
+    """ε after the decay"""
+    epsilon_decay_steps: int = 1_000_000
+    """env steps (summed over sub-envs) of the linear decay from epsilon_start to epsilon_end"""
+    seed: int = 0
+    """seeds the network initialization, the replay sampling and the exploration"""
+
+
+def epsilon_at(env_steps: int, config: DQNConfig) -> float:
+    """The linear ε schedule after `env_steps` env steps."""
+    frac = min(1.0, env_steps / max(1, config.epsilon_decay_steps))
+    return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+
+
+def double_dqn_target(
+    online: QNetwork,
+    target: QNetwork,
+    reward: torch.Tensor,
+    next_obs: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+    workspace: dict | None = None,
+) -> torch.Tensor:
+    """r + γ·(1 − terminated)·Q_target(s', argmax_a' Q_online(s', a')), shape (B,).
+
+    `terminated` (B,) is 1 where the episode ended in the env (docked or failed): no
+    bootstrap. A time-limit truncation is stored as 0 and bootstraps from s'.
+    """
+    with torch.no_grad():
+        q_online_next = online.q_values_into(next_obs, workspace if workspace is not None else {})
+        # DOUBLE: the online net picks argmax a', the target net scores it (vanilla DQN
+        # would take target(next_obs).max(1) and overestimate).
+        next_q = target.q_of(next_obs, q_online_next.argmax(dim=1))  # (B,)
+        return reward + gamma * (1.0 - terminated) * next_q
+
+
+@torch.no_grad()
+def soft_update(target: torch.nn.Module, online: torch.nn.Module, tau: float) -> None:
+    """θ' ← τθ + (1 − τ)θ', parameter by parameter (the normalization buffers are constants,
+    equal in both networks by construction)."""
+    target_params = list(target.parameters())
+    torch._foreach_lerp_(target_params, list(online.parameters()), tau)
+
+
+class DoubleDQN:
+    """The online and target Q networks, Adam, and the seeded ε-greedy behaviour policy."""
+
+    def __init__(
+        self,
+        config: DQNConfig,
+        action_table: np.ndarray,
+        obs_mean: np.ndarray,
+        obs_scale: np.ndarray,
+    ) -> None:
+        self.config = config
+        with torch.random.fork_rng(devices=[]):  # seeded init, global RNG state untouched
+            torch.manual_seed(config.seed)
+            self.online = QNetwork(action_table, obs_mean, obs_scale)
+            self.target = QNetwork(action_table, obs_mean, obs_scale)
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(
+            self.online.parameters(), lr=config.learning_rate, foreach=True
+        )
+        self._params = list(self.online.parameters())
+        self.rng = np.random.default_rng([config.seed, 1])  # exploration
+        self._target_ws: dict = {}
+        self._act_ws: dict = {}
+        self.n_updates = 0
+
+    @property
+    def n_actions(self) -> int:
+        return self.online.n_actions
+
+    def act(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
+        """ε-greedy actions for a batch of observations (N, 12) → (N,) int64."""
+        obs_t = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+        greedy = self.online.q_values_into(obs_t, self._act_ws).argmax(dim=1).numpy()  # (N,)
+        if epsilon <= 0:
+            return greedy.astype(np.int64)
+        explore = self.rng.random(len(greedy)) < epsilon
+        random_actions = self.rng.integers(0, self.n_actions, size=len(greedy))
+        return np.where(explore, random_actions, greedy).astype(np.int64)
+
+    def update(self, batch: ReplayBatch) -> float:
+        """One gradient step on the Huber loss to the Double DQN target, then the soft target
+        update; returns the loss."""
+        cfg = self.config
+        obs = torch.from_numpy(batch.obs)
+        action = torch.from_numpy(batch.action)
+        reward = torch.from_numpy(batch.reward) * cfg.reward_scale
+        next_obs = torch.from_numpy(batch.next_obs)
+        terminated = torch.from_numpy(batch.terminated)
+
+        target_q = double_dqn_target(
+            self.online, self.target, reward, next_obs, terminated, cfg.gamma, self._target_ws
+        )
+        q = self.online.q_of(obs, action)  # (B,)
+        loss = F.huber_loss(q, target_q, delta=cfg.huber_delta)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self._params, cfg.max_grad_norm, foreach=True)
+        self.optimizer.step()
+        soft_update(self.target, self.online, cfg.tau)
+        self.n_updates += 1
+        return float(loss.detach())

@@ -1,0 +1,125 @@
+"""The paper's Q network (Fig. 3): an observation head and an action head, added, then Q.
+
+    obs (B, 12) ─normalize─▶ Linear 12→16 ─ReLU─▶ Linear 16→32 ─┐
+                                                                (+) ─ReLU─▶ Linear 32→1 ─▶ Q (B, A)
+    actions (A, 2) ─normalize─▶ Linear 2→32 ────────────────────┘
+
+The action head is applied to the whole action table at once and broadcast against the
+observation head, (B, 1, 32) + (1, A, 32) → (B, A, 32), so one pass gives Q(s, a) for every
+discrete action. Where the paper's figure leaves the activations open we put a ReLU after the
+16-unit layer and after the sum (none on either head's 32-unit output): the sum is then the
+pre-activation of one hidden layer over (observation features, action), the most expressive
+reading of "added together and passed through the final layer".
+
+Inputs are normalized inside the network, with constants stored as buffers (so a checkpoint
+or an ONNX export carries them):
+
+- observation: (obs − obs_mean) / obs_scale, per number; by default the mean is the target
+  pose's reading tiled three times and the scale the spread of readings over the task
+  envelope (`observation_normalization`), so the inputs near the target are small and those
+  at the start are O(1).
+- action: (v / max |v|, ω / max |ω|) over the table, so both components lie in [−1, 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+__all__ = ["QNetwork", "observation_normalization", "normalized_action_table"]
+
+OBS_HIDDEN = 16  # paper: first layer of the observation head
+HEAD_SIZE = 32  # paper: output of both heads
+
+
+def normalized_action_table(actions: np.ndarray) -> np.ndarray:
+    """(A, 2) table of (v m/s, ω rad/s) → (v / max|v|, ω / max|ω|), shape (A, 2)."""
+    table = np.asarray(actions, dtype=float)
+    scale = np.abs(table).max(axis=0)
+    scale[scale == 0] = 1.0  # a table with all ω = 0 stays all 0
+    return table / scale
+
+
+def observation_normalization(
+    geometry, history_length: int = 3, n_poses: int = 4096, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """(mean, scale), each (12,): the target reading tiled, and the per-coordinate standard
+    deviation of readings over poses drawn from the task envelope (X ∈ ±0.25 m,
+    Y ∈ [−0.25, 1] m, θ ∈ ±35°). Deterministic given `seed`."""
+    rng = np.random.default_rng(seed)
+    low = np.array([-0.25, -0.25, np.radians(-35.0)])
+    high = np.array([0.25, 1.0, np.radians(35.0)])
+    readings = geometry.marker_centers(rng.uniform(low, high, size=(n_poses, 3)))  # (P, 4)
+    readings = readings[np.isfinite(readings).all(axis=1)]
+    mean = np.tile(np.asarray(geometry.target_readings, dtype=float), history_length)
+    scale = np.tile(readings.std(axis=0), history_length)
+    return mean, np.maximum(scale, 1e-3)
+
+
+class QNetwork(nn.Module):
+    """Q(s, ·) for every action of a fixed table in one pass: obs (B, 12) → Q (B, A)."""
+
+    def __init__(
+        self,
+        action_table: np.ndarray,
+        obs_mean: np.ndarray,
+        obs_scale: np.ndarray,
+    ) -> None:
+        super().__init__()
+        obs_size = len(obs_mean)
+        self.register_buffer("obs_mean", torch.as_tensor(obs_mean, dtype=torch.float32))
+        self.register_buffer("obs_scale", torch.as_tensor(obs_scale, dtype=torch.float32))
+        actions = normalized_action_table(action_table)
+        self.register_buffer("actions", torch.as_tensor(actions, dtype=torch.float32))  # (A, 2)
+        self.obs_head = nn.Sequential(
+            nn.Linear(obs_size, OBS_HIDDEN), nn.ReLU(), nn.Linear(OBS_HIDDEN, HEAD_SIZE)
+        )
+        self.action_head = nn.Linear(2, HEAD_SIZE)
+        self.final = nn.Linear(HEAD_SIZE, 1)
+
+    @property
+    def n_actions(self) -> int:
+        return int(self.actions.shape[0])
+
+    @property
+    def obs_size(self) -> int:
+        return int(self.obs_mean.shape[0])
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q of every action: obs (B, 12) → (B, A)."""
+        x = (obs - self.obs_mean) / self.obs_scale  # (B, 12)
+        h_obs = self.obs_head(x).unsqueeze(1)  # (B, 1, 32)
+        h_act = self.action_head(self.actions).unsqueeze(0)  # (1, A, 32)
+        h = torch.relu(h_obs + h_act)  # (B, A, 32)
+        return self.final(h).squeeze(-1)  # (B, A)
+
+    def q_of(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q of one action per row: obs (B, 12), action (B,) int → (B,); the same numbers as
+        `forward(obs).gather(1, action[:, None])` with an A-times smaller tensor to
+        backpropagate through (the update's gradient path)."""
+        x = (obs - self.obs_mean) / self.obs_scale  # (B, 12)
+        h_act = self.action_head(self.actions)[action]  # (B, 32): the chosen action's row
+        h = torch.relu(self.obs_head(x) + h_act)  # (B, 32)
+        return self.final(h).squeeze(-1)  # (B,)
+
+    @torch.no_grad()
+    def q_values_into(self, obs: torch.Tensor, workspace: dict) -> torch.Tensor:
+        """`forward` without gradients, writing the (B, A, 32) hidden tensor into a reused
+        buffer: allocating a fresh multi-megabyte tensor every call costs more than the
+        arithmetic on CPU (page faults). `workspace` is any dict the caller keeps."""
+        b, a = obs.shape[0], self.n_actions
+        key = (b, a)
+        if workspace.get("key") != key:
+            workspace.clear()
+            workspace["key"] = key
+            workspace["h"] = torch.empty(b, a, HEAD_SIZE)  # (B, A, 32)
+            workspace["q"] = torch.empty(b, a, 1)  # (B, A, 1)
+        h, q = workspace["h"], workspace["q"]
+        x = (obs - self.obs_mean) / self.obs_scale  # (B, 12)
+        h_obs = self.obs_head(x).unsqueeze(1)  # (B, 1, 32)
+        h_act = self.action_head(self.actions).unsqueeze(0)  # (1, A, 32)
+        torch.add(h_obs, h_act, out=h)
+        h.relu_()
+        torch.matmul(h, self.final.weight.t(), out=q)  # (B, A, 1)
+        return q.squeeze(-1) + self.final.bias  # (B, A)

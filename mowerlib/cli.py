@@ -44,6 +44,61 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    from mowerlib.detect.dataset import make_dataset
+    from mowerlib.detect.labels import import_yolo_dataset
+
+    if args.import_from:
+        counts = import_yolo_dataset(args.import_from, args.out)
+        print(f"imported {counts} images from {args.import_from} into {args.out}")
+        return 0
+    if args.style is None or args.n is None:
+        raise ValueError("--style and --n are required unless --import-from is given")
+    counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet)
+    print(f"wrote {args.style}-style dataset {counts} to {args.out}")
+    return 0
+
+
+def _cmd_detector_train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mowerlib.detect.model import DetectorConfig
+    from mowerlib.detect.train import DetectorTrainConfig, train_detector
+
+    train = DetectorTrainConfig()
+    overrides = {k: v for k, v in (("epochs", args.epochs), ("batch_size", args.batch_size),
+                                   ("seed", args.seed), ("max_minutes", args.max_minutes),
+                                   ("threads", args.threads)) if v is not None}  # fmt: skip
+    train = dataclasses.replace(train, **overrides)
+    result = train_detector(args.data, args.out, DetectorConfig(), train, progress=not args.quiet,
+                            log_csv=args.log)  # fmt: skip
+    last = result["history"][-1]
+    print(f"trained {last['epoch']} epochs in {result['wall_clock_s']:.0f} s; best val loss "
+          f"{result['best_val_loss']:.4f}; checkpoint {args.out}")  # fmt: skip
+    if result["stopped_early"]:
+        print("note: training stopped early because the time budget ran out")
+    return 0
+
+
+def _cmd_detector_eval(args: argparse.Namespace) -> int:
+    from mowerlib.detect.infer import MarkerDetector
+    from mowerlib.detect.labels import load_split
+    from mowerlib.detect.metrics import evaluate_detector
+    from mowerlib.results import write_json_atomic
+
+    detector = MarkerDetector.load(args.weights)
+    size = (detector.config.image_width, detector.config.image_height)
+    metrics = evaluate_detector(detector, load_split(args.data, args.split, size))
+    metrics.update({"data": str(args.data), "split": args.split, "weights": str(args.weights)})
+    write_json_atomic(args.json, metrics)
+    ce = metrics["center_error_px"]
+    print(f"mAP@0.5 {metrics['map50']:.4f}  mAP@0.5:0.95 {metrics['map50_95']:.4f}  center error "
+          f"median {ce['median']} px, p95 {ce['p95']} px  miss rate {metrics['miss_rate']}  "
+          f"false-positive rate {metrics['false_positive_rate']}")  # fmt: skip
+    print(f"wrote {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mowerlib", description="Vision-only robot-mower docking: simulator, agent, tools."
@@ -57,6 +112,36 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--scale", type=float, default=1.0, help="work per timing, relative")
     sim.add_argument("--seed", type=int, default=0)
     sim.set_defaults(func=_cmd_bench_sim)
+
+    ds = sub.add_parser("dataset", help="render a labelled dataset in YOLO format, or import one")
+    ds.add_argument("--style", choices=["sim", "field"])
+    ds.add_argument("--n", type=int, help="number of images (split 80/10/10)")
+    ds.add_argument("--out", required=True)
+    ds.add_argument("--seed", type=int, default=0)
+    ds.add_argument("--import-from", dest="import_from", default=None,
+                    help="an external YOLO dataset (a CVAT or Label Studio export)")  # fmt: skip
+    ds.add_argument("--quiet", action="store_true")
+    ds.set_defaults(func=_cmd_dataset)
+
+    det = sub.add_parser("detector", help="train or evaluate the marker detector")
+    det_sub = det.add_subparsers(dest="what", required=True)
+    dt = det_sub.add_parser("train", help="train a detector on a YOLO dataset")
+    dt.add_argument("--data", required=True)
+    dt.add_argument("--out", required=True, help="checkpoint path (.pt)")
+    dt.add_argument("--epochs", type=int)
+    dt.add_argument("--batch-size", dest="batch_size", type=int)
+    dt.add_argument("--seed", type=int)
+    dt.add_argument("--threads", type=int)
+    dt.add_argument("--max-minutes", dest="max_minutes", type=float)
+    dt.add_argument("--log", default=None, help="per-epoch loss CSV")
+    dt.add_argument("--quiet", action="store_true")
+    dt.set_defaults(func=_cmd_detector_train)
+    de = det_sub.add_parser("eval", help="measure a detector on a dataset split")
+    de.add_argument("--data", required=True)
+    de.add_argument("--weights", required=True)
+    de.add_argument("--json", required=True)
+    de.add_argument("--split", default="test", choices=["train", "val", "test", "all"])
+    de.set_defaults(func=_cmd_detector_eval)
 
     rep = sub.add_parser("reproduce", help="run the notebooks with papermill, regenerate results/")
     rep.add_argument("--smoke", action="store_true", help="small parameters (minutes)")
@@ -74,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--scale must be > 0, got {args.scale}")
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, TypeError) as exc:
         print(f"mowerlib {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -28,10 +28,16 @@ def test_notebook_is_committed_clean_and_follows_the_skeleton(path):
         assert not defs, "no function or class definitions in notebooks"
     tagged = [c for c in code_cells if "parameters" in c.metadata.get("tags", [])]
     assert len(tagged) == 1
-    names = [t.id for n in ast.parse(tagged[0].source).body if isinstance(n, ast.Assign)
-             for t in n.targets]  # fmt: skip
+    names = parameter_names(next(s for s in NOTEBOOKS if s.name == path.name))
     assert names and all(name.isupper() for name in names) and "RESULTS_DIR" in names
     assert "write_json_atomic" in code_cells[-1].source  # the last cell records the figures
+
+
+def parameter_names(spec) -> list[str]:
+    nb = nbformat.read(NOTEBOOK_DIR / spec.name, as_version=4)
+    cell = next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
+    return [t.id for n in ast.parse(cell.source).body if isinstance(n, ast.Assign)
+            for t in n.targets]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +49,8 @@ def executed(tmp_path_factory):
     def run(stem):
         if stem not in cache:
             spec = next(s for s in NOTEBOOKS if s.stem == stem)
-            cache[stem] = run_notebook(spec, out, out / "executed", smoke=True)
+            extra = {"DATA_DIR": str(out / "data")} if "DATA_DIR" in parameter_names(spec) else {}
+            cache[stem] = run_notebook(spec, out, out / "executed", smoke=True, parameters=extra)
         return cache[stem], out
 
     return run
@@ -66,3 +73,23 @@ def test_notebook_00_simulator(executed):
     for fig in record["figures"]:
         assert (out / fig).stat().st_size > 10_000
     assert (out / "executed" / "00_simulator.ipynb").exists()
+
+
+@pytest.mark.notebook
+def test_notebook_01_labeling_and_detector(executed):
+    record, out = executed("01_labeling_and_detector")
+    assert record["n_train_images"] == 120 and record["n_test_images"] == 40
+    for style in ("sim", "field"):
+        assert record["training"][style]["epochs_run"] == 2
+        assert (out / record["weights"][style]).stat().st_size > 10_000
+        losses = (out / f"detector-{style}-loss.csv").read_text().splitlines()
+        assert len(losses) == 3  # header + 2 epochs
+    for name, m in record["metrics"].items():
+        assert 0.0 <= m["map50"] <= 1.0 and m["n_images"] == 40, name
+        assert m["n_markers_present"] + m["n_markers_absent"] == 80
+    for k in ("stop_button", "logo"):
+        assert 0.0 <= record["prelabel"][k]["proposed_rate"] <= 1.0
+    assert all(v["median_ms"] > 0 for v in record["inference_ms"].values())
+    for fig in ("fig5_labelled_samples.png", "prelabel_review_sheet.png",
+                "detector_loss_curves.png", "detector_center_error_hist.png"):  # fmt: skip
+        assert (out / "figures" / fig).stat().st_size > 10_000

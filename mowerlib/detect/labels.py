@@ -1,0 +1,229 @@
+"""YOLO-format labels and datasets (the Ultralytics layout), read, written and validated.
+
+Layout: `images/{train,val,test}/NAME.{png,jpg}`, `labels/{train,val,test}/NAME.txt` with one
+`class cx cy w h` row per marker present (normalized to the image size), and `data.yaml` with
+`names: {0: stop_button, 1: logo}`. Each class appears at most once per image; a marker that
+is absent (out of view, occluded) has no row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from mowerlib.geometry import MARKER_NAMES
+
+__all__ = [
+    "SPLITS",
+    "IMAGE_SUFFIXES",
+    "LabelError",
+    "LabelledSplit",
+    "write_label_file",
+    "read_label_file",
+    "write_data_yaml",
+    "read_data_yaml",
+    "load_split",
+    "import_yolo_dataset",
+]
+
+SPLITS = ("train", "val", "test")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
+
+
+class LabelError(ValueError):
+    """A malformed label file or dataset; the message names the file and line."""
+
+
+def write_label_file(
+    path: Path, boxes_px: np.ndarray, present: np.ndarray, size: tuple[int, int]
+) -> None:
+    """Write boxes (2, 4) x0, y0, x1, y1 in pixels for the present markers, normalized."""
+    w, h = size
+    lines = []
+    for cls in range(len(boxes_px)):
+        if not present[cls]:
+            continue
+        x0, y0, x1, y1 = boxes_px[cls]
+        lines.append(
+            f"{cls} {(x0 + x1) / 2 / w:.7f} {(y0 + y1) / 2 / h:.7f} "
+            f"{(x1 - x0) / w:.7f} {(y1 - y0) / h:.7f}"
+        )
+    path.write_text("\n".join(lines) + ("\n" if lines else ""))
+
+
+def read_label_file(
+    path: Path, size: tuple[int, int], remap: dict[int, int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Read a label file → boxes (2, 4) in pixels (NaN where absent), present (2,) bool.
+
+    `remap` maps a foreign dataset's class ids to ours; classes not in it are skipped.
+    Raises `LabelError` naming the file and line for anything malformed.
+    """
+    w, h = size
+    boxes = np.full((len(MARKER_NAMES), 4), np.nan)
+    present = np.zeros(len(MARKER_NAMES), bool)
+    text = path.read_text() if path.exists() else ""
+    for number, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        fields = line.split()
+        where = f"{path}, line {number}: {line.strip()!r}"
+        if len(fields) != 5:
+            raise LabelError(f"{where}: expected 5 fields 'class cx cy w h', got {len(fields)}")
+        try:
+            cls = int(fields[0])
+            cx, cy, bw, bh = (float(f) for f in fields[1:])
+        except ValueError:
+            raise LabelError(f"{where}: class must be an integer and cx cy w h numbers") from None
+        if remap is not None:
+            if cls not in remap:
+                continue  # a class we do not use (e.g. 'mower')
+            cls = remap[cls]
+        if cls not in range(len(MARKER_NAMES)):
+            raise LabelError(f"{where}: class must be 0 (stop_button) or 1 (logo), got {cls}")
+        values = np.array([cx, cy, bw, bh])
+        if not np.isfinite(values).all() or (values < 0).any() or (values > 1).any():
+            raise LabelError(f"{where}: cx cy w h must be normalized numbers in [0, 1]")
+        if bw <= 0 or bh <= 0:
+            raise LabelError(f"{where}: box width and height must be > 0")
+        if present[cls]:
+            raise LabelError(f"{where}: class {cls} appears twice; each marker at most once")
+        boxes[cls] = [(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h]
+        present[cls] = True
+    return boxes, present
+
+
+def write_data_yaml(root: Path, extra: dict | None = None) -> Path:
+    import yaml
+
+    data = {
+        "path": str(root.resolve()),
+        "train": "images/train",
+        "val": "images/val",
+        "test": "images/test",
+        "names": dict(enumerate(MARKER_NAMES)),
+    }
+    data.update(extra or {})
+    path = root / "data.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def read_data_yaml(root: Path) -> dict:
+    import yaml
+
+    path = root / "data.yaml"
+    if not path.exists():
+        raise LabelError(f"{path} not found: a YOLO dataset needs data.yaml with 'names'")
+    data = yaml.safe_load(path.read_text()) or {}
+    names = data.get("names")
+    if isinstance(names, list):
+        names = dict(enumerate(names))
+    if not isinstance(names, dict):
+        raise LabelError(f"{path}: 'names' must map class ids to names, got {names!r}")
+    data["names"] = {int(k): str(v) for k, v in names.items()}
+    return data
+
+
+@dataclass
+class LabelledSplit:
+    """One split in memory: images (N, H, W, 3) uint8 RGB, boxes (N, 2, 4) px, present (N, 2)."""
+
+    images: np.ndarray
+    boxes: np.ndarray
+    present: np.ndarray
+    names: list[str]
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def _image_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def load_split(root: str | Path, split: str, size: tuple[int, int] = (320, 180)) -> LabelledSplit:
+    """Load a split of a YOLO dataset into memory; images must have the given size (W, H).
+
+    `split="all"` concatenates train, val and test (for a held-out dataset evaluated whole).
+    """
+    root = Path(root)
+    if split == "all":
+        parts = [load_split(root, s, size) for s in SPLITS if (root / "images" / s).is_dir()]
+        return LabelledSplit(
+            np.concatenate([p.images for p in parts]),
+            np.concatenate([p.boxes for p in parts]),
+            np.concatenate([p.present for p in parts]),
+            list(MARKER_NAMES),
+        )
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS} or 'all', got {split!r}")
+    read_data_yaml(root)
+    folder = root / "images" / split
+    if not folder.is_dir():
+        raise LabelError(f"{folder} not found: expected images/{split}/ in {root}")
+    files = _image_files(folder)
+    w, h = size
+    images = np.empty((len(files), h, w, 3), np.uint8)
+    boxes = np.empty((len(files), 2, 4))
+    present = np.empty((len(files), 2), bool)
+    for i, path in enumerate(files):
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise LabelError(f"{path}: not a readable image")
+        if bgr.shape[:2] != (h, w):
+            raise LabelError(f"{path}: image is {bgr.shape[1]}×{bgr.shape[0]}, expected {w}×{h}")
+        images[i] = bgr[..., ::-1]
+        boxes[i], present[i] = read_label_file(root / "labels" / split / f"{path.stem}.txt", size)
+    return LabelledSplit(images, boxes, present, list(MARKER_NAMES))
+
+
+def import_yolo_dataset(
+    source: str | Path, out: str | Path, size: tuple[int, int] = (320, 180)
+) -> dict[str, int]:
+    """Copy an external YOLO-format dataset (e.g. exported from CVAT or Label Studio) into our
+    layout, resizing images to `size` (same aspect ratio required) and validating every label.
+
+    Class names are matched by name ('stop_button', 'logo'), so an export whose ids differ is
+    remapped. Returns the number of images per split.
+    """
+    source, out = Path(source), Path(out)
+    data = read_data_yaml(source)
+    by_name = {name: cls for cls, name in data["names"].items()}
+    missing = [n for n in MARKER_NAMES if n not in by_name]
+    if missing:
+        raise LabelError(
+            f"{source / 'data.yaml'}: names {data['names']} lack {missing}; "
+            f"expected {dict(enumerate(MARKER_NAMES))}"
+        )
+    remap = {by_name[name]: ours for ours, name in enumerate(MARKER_NAMES)}
+    w, h = size
+    counts = {}
+    for split in SPLITS:
+        folder = source / "images" / split
+        if not folder.is_dir():
+            continue
+        (out / "images" / split).mkdir(parents=True, exist_ok=True)
+        (out / "labels" / split).mkdir(parents=True, exist_ok=True)
+        files = _image_files(folder)
+        for path in files:
+            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if bgr is None:
+                raise LabelError(f"{path}: not a readable image")
+            ih, iw = bgr.shape[:2]
+            if abs(iw / ih - w / h) > 0.01 * (w / h):
+                raise LabelError(f"{path}: aspect {iw}×{ih} differs from the camera's {w}×{h}")
+            label_path = source / "labels" / split / f"{path.stem}.txt"
+            boxes, present = read_label_file(label_path, (iw, ih), remap)  # validates every line
+            scale = np.array([w / iw, h / ih, w / iw, h / ih])
+            write_label_file(
+                out / "labels" / split / f"{path.stem}.txt", boxes * scale, present, size
+            )
+            resized = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA)
+            cv2.imwrite(str(out / "images" / split / f"{path.stem}.png"), resized)
+        counts[split] = len(files)
+    write_data_yaml(out, {"source": str(source)})
+    return counts

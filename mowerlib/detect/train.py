@@ -1,0 +1,370 @@
+"""Training the marker detector: target assignment, loss, crops, checkpoints.
+
+Training runs on crops of the full images (the network is fully convolutional, so the weights
+are the same at any input size): a crop holding the markers costs a quarter of a full frame,
+and random crops elsewhere add background-only samples. Crop offsets are arbitrary, so the
+network also sees every sub-cell phase of the markers.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+from tqdm.auto import tqdm
+
+from mowerlib.detect.labels import LabelledSplit, load_split
+from mowerlib.detect.model import DetectorConfig, MarkerNet, decode_grid
+
+__all__ = [
+    "DetectorTrainConfig",
+    "detector_loss",
+    "train_detector",
+    "save_detector",
+    "load_detector",
+    "CheckpointError",
+]
+
+CHECKPOINT_FORMAT = "mowerlib-detector"
+CHECKPOINT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A detector checkpoint that cannot be used: corrupt, foreign or mismatched."""
+
+
+@dataclass(frozen=True)
+class DetectorTrainConfig:
+    """Optimisation settings of `train_detector`; stored in the checkpoint."""
+
+    epochs: int = 40  # passes over the training images
+    batch_size: int = 32
+    lr: float = 4e-3  # peak of the one-cycle schedule (AdamW)
+    weight_decay: float = 1e-4
+    crop_hw: tuple[int, int] | None = (96, 160)  # training crop; None trains on full frames
+    background_crop_fraction: float = 0.15  # crops drawn anywhere (markers fully in or out)
+    flip_probability: float = 0.5  # horizontal flips
+    center_weight: float = 1.0  # loss weight of the center error (px)
+    size_weight: float = 1.0  # loss weight of the log-size error
+    seed: int = 0
+    threads: int = 2  # torch intra-op threads
+    max_minutes: float | None = None  # stop early (and say so) past this wall-clock budget
+
+
+def assign_targets(
+    boxes: np.ndarray, present: np.ndarray, grid_hw: tuple[int, int], config: DetectorConfig
+) -> dict[str, torch.Tensor]:
+    """Positive cells per image and class: the center's cell and its two nearest neighbours.
+
+    boxes (B, C, 4) px, present (B, C) → index tensors and regression targets for the loss.
+    """
+    gh, gw = grid_hw
+    s = config.stride
+    bi, ci = np.nonzero(present)  # (P,) image and class of each present marker
+    cx = (boxes[bi, ci, 0] + boxes[bi, ci, 2]) / 2
+    cy = (boxes[bi, ci, 1] + boxes[bi, ci, 3]) / 2
+    w = np.maximum(boxes[bi, ci, 2] - boxes[bi, ci, 0], 0.25)
+    h = np.maximum(boxes[bi, ci, 3] - boxes[bi, ci, 1], 0.25)
+    gx = np.clip(np.floor(cx / s), 0, gw - 1).astype(int)
+    gy = np.clip(np.floor(cy / s), 0, gh - 1).astype(int)
+    fx, fy = cx / s - gx, cy / s - gy
+    nx = np.clip(gx + np.where(fx < 0.5, -1, 1), 0, gw - 1)
+    ny = np.clip(gy + np.where(fy < 0.5, -1, 1), 0, gh - 1)
+    cells_x = np.concatenate([gx, nx, gx])
+    cells_y = np.concatenate([gy, gy, ny])
+    rep = lambda a: np.concatenate([a, a, a])  # noqa: E731
+    prior = np.asarray(config.prior_wh_px)[rep(ci)]
+    return {
+        "b": torch.from_numpy(rep(bi)),
+        "c": torch.from_numpy(rep(ci)),
+        "gy": torch.from_numpy(cells_y),
+        "gx": torch.from_numpy(cells_x),
+        "cx": torch.from_numpy(rep(cx)).float(),
+        "cy": torch.from_numpy(rep(cy)).float(),
+        "log_w": torch.from_numpy(np.log(rep(w) / prior[:, 0])).float(),
+        "log_h": torch.from_numpy(np.log(rep(h) / prior[:, 1])).float(),
+    }
+
+
+def detector_loss(
+    raw: torch.Tensor,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    config: DetectorConfig,
+    train: DetectorTrainConfig,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Objectness BCE (positives and negatives averaged separately) + center and size errors."""
+    grid_hw = raw.shape[-2:]
+    t = assign_targets(boxes, present, grid_hw, config)
+    obj_logits = raw[:, :, 0]  # (B, C, Gh, Gw)
+    obj_target = torch.zeros_like(obj_logits)
+    obj_target[t["b"], t["c"], t["gy"], t["gx"]] = 1.0
+    bce = F.binary_cross_entropy_with_logits(obj_logits, obj_target, reduction="none")
+    pos = obj_target > 0
+    loss_pos = bce[pos].mean() if pos.any() else bce.sum() * 0
+    loss_neg = bce[~pos].mean()
+    if len(t["b"]):
+        grid = decode_grid(raw, config)
+        index = (t["b"], t["c"], t["gy"], t["gx"])
+        center = F.smooth_l1_loss(grid["cx"][index], t["cx"], beta=0.5) + F.smooth_l1_loss(
+            grid["cy"][index], t["cy"], beta=0.5
+        )
+        size = F.l1_loss(raw[:, :, 3][index], t["log_w"]) + F.l1_loss(
+            raw[:, :, 4][index], t["log_h"]
+        )
+    else:
+        center = size = raw.sum() * 0
+    loss = loss_pos + loss_neg + train.center_weight * center + train.size_weight * size
+    parts = {
+        "obj_pos": loss_pos.item(),
+        "obj_neg": loss_neg.item(),
+        "center_px": center.item(),
+        "size": size.item(),
+    }
+    return loss, parts
+
+
+def _crop_batch(
+    images: np.ndarray,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    rng: np.random.Generator,
+    train: DetectorTrainConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Crops (B, hc, wc, 3) with boxes shifted into them; flips; markers partly cut are
+    avoided by choosing offsets where every present box is wholly inside or wholly outside."""
+    b, h, w, _ = images.shape
+    out_boxes = boxes.copy()
+    out_present = present.copy()
+    if train.crop_hw is None:
+        crops = images.copy()
+    else:
+        hc, wc = train.crop_hw
+        crops = np.empty((b, hc, wc, 3), np.uint8)
+        for i in range(b):
+            pb = boxes[i][present[i]]
+            anywhere = rng.random() < train.background_crop_fraction or len(pb) == 0
+            for _ in range(20):
+                if anywhere:
+                    y0, x0 = int(rng.integers(0, h - hc + 1)), int(rng.integers(0, w - wc + 1))
+                else:  # a crop containing the union of the present boxes
+                    ux0, uy0 = pb[:, 0].min(), pb[:, 1].min()
+                    ux1, uy1 = pb[:, 2].max(), pb[:, 3].max()
+                    lo_x, hi_x = max(0, int(np.ceil(ux1)) - wc), min(w - wc, int(ux0))
+                    lo_y, hi_y = max(0, int(np.ceil(uy1)) - hc), min(h - hc, int(uy0))
+                    if lo_x > hi_x or lo_y > hi_y:
+                        anywhere = True
+                        continue
+                    x0, y0 = int(rng.integers(lo_x, hi_x + 1)), int(rng.integers(lo_y, hi_y + 1))
+                inside = (
+                    (pb[:, 0] >= x0)
+                    & (pb[:, 2] <= x0 + wc)
+                    & (pb[:, 1] >= y0)
+                    & (pb[:, 3] <= y0 + hc)
+                )
+                outside = (
+                    (pb[:, 2] <= x0)
+                    | (pb[:, 0] >= x0 + wc)
+                    | (pb[:, 3] <= y0)
+                    | (pb[:, 1] >= y0 + hc)
+                )
+                if (inside | outside).all():
+                    break
+            crops[i] = images[i, y0 : y0 + hc, x0 : x0 + wc]
+            out_boxes[i] -= [x0, y0, x0, y0]
+            for c in range(boxes.shape[1]):
+                if present[i, c]:
+                    x_0, y_0, x_1, y_1 = out_boxes[i, c]
+                    out_present[i, c] = x_0 >= 0 and y_0 >= 0 and x_1 <= wc and y_1 <= hc
+        h, w = hc, wc
+    flip = rng.random(b) < train.flip_probability
+    crops[flip] = crops[flip, :, ::-1]
+    fb = out_boxes[flip]
+    out_boxes[flip] = np.stack([w - fb[..., 2], fb[..., 1], w - fb[..., 0], fb[..., 3]], axis=-1)
+    return np.ascontiguousarray(crops), out_boxes, out_present
+
+
+def save_detector(path: str | Path, model: MarkerNet, extra: dict[str, Any] | None = None) -> Path:
+    """Write a checkpoint (weights + config + `extra`) atomically: temp file, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config": dataclasses.asdict(model.config),
+        "state_dict": model.state_dict(),
+        **(extra or {}),
+    }
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _config_from_dict(data: dict) -> DetectorConfig:
+    known = {f.name for f in dataclasses.fields(DetectorConfig)}
+    unknown = set(data) - known
+    if unknown:
+        raise CheckpointError(f"checkpoint config has unknown fields {sorted(unknown)}")
+    fixed = dict(data)
+    for key in ("widths",):
+        if key in fixed:
+            fixed[key] = tuple(fixed[key])
+    if "prior_wh_px" in fixed:
+        fixed["prior_wh_px"] = tuple(tuple(p) for p in fixed["prior_wh_px"])
+    return DetectorConfig(**fixed)
+
+
+def load_detector(
+    path: str | Path, expect_size: tuple[int, int] | None = None
+) -> tuple[MarkerNet, dict[str, Any]]:
+    """Load a checkpoint → (model in eval mode, the whole payload). Clear errors for a missing,
+    corrupt, foreign or mismatched file; `expect_size` (W, H) checks the input size."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"detector checkpoint {path} not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a damaged file
+        raise CheckpointError(f"{path} is not a readable detector checkpoint ({exc})") from None
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            f"{path} is not a mowerlib detector checkpoint (format "
+            f"{payload.get('format') if isinstance(payload, dict) else type(payload).__name__!r})"
+        )
+    if payload.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint version {payload.get('version')}, this mowerlib reads "
+            f"{CHECKPOINT_VERSION}"
+        )
+    config = _config_from_dict(payload["config"])
+    if expect_size is not None and (config.image_width, config.image_height) != tuple(expect_size):
+        raise CheckpointError(
+            f"{path}: detector takes {config.image_width}×{config.image_height} images, "
+            f"expected {expect_size[0]}×{expect_size[1]}"
+        )
+    model = MarkerNet(config)
+    try:
+        model.load_state_dict(payload["state_dict"])
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: weights do not match its config ({exc})") from None
+    model.eval()
+    return model, payload
+
+
+def _evaluate_loss(model, split: LabelledSplit, config, train, batch: int = 64) -> float:
+    model.eval()
+    total, n = 0.0, 0
+    with torch.no_grad():
+        for i in range(0, len(split), batch):
+            raw = model(torch.from_numpy(split.images[i : i + batch]))
+            loss, _ = detector_loss(raw, split.boxes[i : i + batch], split.present[i : i + batch],
+                                    config, train)  # fmt: skip
+            total += float(loss) * len(raw)
+            n += len(raw)
+    return total / max(n, 1)
+
+
+def train_detector(
+    data: str | Path,
+    out: str | Path,
+    config: DetectorConfig | None = None,
+    train: DetectorTrainConfig | None = None,
+    progress: bool = True,
+    log_csv: str | Path | None = None,
+) -> dict[str, Any]:
+    """Train on `data`/train, keep the checkpoint with the lowest validation loss at `out`.
+
+    Returns the history (per-epoch train and val loss), the wall-clock time and whether the
+    time budget stopped training early. The checkpoint is rewritten atomically after every
+    improving epoch, so a crash loses at most the epoch in progress.
+    """
+    config = config or DetectorConfig()
+    train = train or DetectorTrainConfig()
+    torch.manual_seed(train.seed)
+    rng = np.random.default_rng(train.seed)
+    previous_threads = torch.get_num_threads()
+    torch.set_num_threads(train.threads)
+    size = (config.image_width, config.image_height)
+    train_split = load_split(data, "train", size)
+    val_split = load_split(data, "val", size)
+    if len(train_split) == 0:
+        raise ValueError(f"{data}: the train split has no images")
+    model = MarkerNet(config)
+    opt = torch.optim.AdamW(model.parameters(), lr=train.lr, weight_decay=train.weight_decay)
+    steps_per_epoch = max(1, len(train_split) // train.batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(
+        opt, max_lr=train.lr, total_steps=train.epochs * steps_per_epoch, pct_start=0.15
+    )
+    history: list[dict[str, float]] = []
+    best = float("inf")
+    t0 = time.perf_counter()
+    stopped_early = False
+    bar = tqdm(total=train.epochs * steps_per_epoch, desc="detector", disable=not progress)
+    try:
+        for epoch in range(train.epochs):
+            model.train()
+            order = rng.permutation(len(train_split))
+            running = []
+            for step in range(steps_per_epoch):
+                idx = np.sort(order[step * train.batch_size : (step + 1) * train.batch_size])
+                crops, boxes, present = _crop_batch(
+                    train_split.images[idx], train_split.boxes[idx], train_split.present[idx],
+                    rng, train,
+                )  # fmt: skip
+                raw = model(torch.from_numpy(crops))
+                loss, parts = detector_loss(raw, boxes, present, config, train)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+                opt.step()
+                sched.step()
+                running.append(loss.item())
+                bar.update(1)
+                bar.set_postfix(
+                    loss=f"{np.mean(running[-20:]):.3f}", center=f"{parts['center_px']:.2f}"
+                )
+            val_loss = _evaluate_loss(model, val_split, config, train) if len(val_split) else np.nan
+            elapsed = time.perf_counter() - t0
+            history.append({"epoch": epoch + 1, "train_loss": float(np.mean(running)),
+                            "val_loss": float(val_loss), "elapsed_s": elapsed})  # fmt: skip
+            score = val_loss if np.isfinite(val_loss) else history[-1]["train_loss"]
+            if score < best:
+                best = score
+                save_detector(out, model, {"train_config": dataclasses.asdict(train),
+                                           "history": history, "data": str(data)})  # fmt: skip
+            if train.max_minutes is not None and elapsed > 60 * train.max_minutes:
+                stopped_early = epoch + 1 < train.epochs
+                if stopped_early:
+                    tqdm.write(
+                        f"detector training stopped after epoch {epoch + 1} of {train.epochs}: "
+                        f"the time budget of {train.max_minutes} min ran out"
+                    )
+                break
+    finally:
+        bar.close()
+        torch.set_num_threads(previous_threads)
+    if log_csv is not None:
+        with open(log_csv, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(history[0]))
+            writer.writeheader()
+            writer.writerows(history)
+    return {
+        "history": history,
+        "wall_clock_s": time.perf_counter() - t0,
+        "stopped_early": stopped_early,
+        "best_val_loss": best,
+        "checkpoint": str(out),
+    }

@@ -1,0 +1,156 @@
+"""A reality model for the simulated mower: what separates the hardware from the training sim.
+
+Each part is switchable (0 turns it off) and seeded. `ideal` turns everything off; `default`
+is the level the project's Table I is judged at; a JSON file gives any other level.
+
+- `latency_steps` = 1 (0.2 s): camera exposure, detector, MQTT and the Pi relaying to the
+  motor driver take about one 5 Hz period.
+- `gain_error` = ±5 % per trial: wheel diameter, tyre pressure and motor calibration differ
+  from nominal; drawn once per trial, separately for v and ω.
+- `velocity_noise` = 5 % per step: torque ripple, uneven ground.
+- `heading_rate_noise` = 5 % per step: wheel slip on grass turns the mower more or less than
+  commanded.
+- `deadband_m_s` = 0.02 m/s: motor drivers do not move below a small command (below the
+  slowest action, so it only bites in sweeps).
+- `camera_lateral_error_m` = ±3 mm and `camera_yaw_error_deg` = ±0.2°: the camera is mounted
+  by hand; drawn once per evaluation run, so all trials share it.
+- `image_noise_sigma` = 2 grey levels: sensor noise on top of the renderer's own.
+- `reading_noise_px` = 0 and `drop_probability` = 0: for the perfect-readings path only,
+  Gaussian noise on the four readings (px) and a marker's reading lost in a frame.
+
+The detector's own errors on rendered frames come from running it in the loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mowerlib.geometry import GeometryConfig
+from mowerlib.sim.kinematics import step_unicycle_one
+
+__all__ = ["RealityConfig", "REALITY_PRESETS", "load_reality", "SimulatedMower", "mounted_camera"]
+
+
+@dataclass(frozen=True)
+class RealityConfig:
+    """Levels of each reality effect (see the module table for defaults and reasons)."""
+
+    latency_steps: int = 1
+    gain_error: float = 0.05
+    velocity_noise: float = 0.05
+    heading_rate_noise: float = 0.05
+    deadband_m_s: float = 0.02
+    camera_lateral_error_m: float = 0.003
+    camera_yaw_error_deg: float = 0.2
+    image_noise_sigma: float = 2.0
+    reading_noise_px: float = 0.0
+    drop_probability: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.latency_steps, int) or self.latency_steps < 0:
+            raise ValueError(f"latency_steps must be an integer ≥ 0, got {self.latency_steps!r}")
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"reality {f.name} must be a finite number ≥ 0, got {value!r}")
+        if self.drop_probability > 1:
+            raise ValueError(f"drop_probability must be in [0, 1], got {self.drop_probability}")
+
+
+REALITY_PRESETS = {
+    "ideal": RealityConfig(
+        latency_steps=0,
+        gain_error=0.0,
+        velocity_noise=0.0,
+        heading_rate_noise=0.0,
+        deadband_m_s=0.0,
+        camera_lateral_error_m=0.0,
+        camera_yaw_error_deg=0.0,
+        image_noise_sigma=0.0,
+    ),  # fmt: skip
+    "default": RealityConfig(),
+}
+
+
+def load_reality(spec: str | Path | RealityConfig) -> RealityConfig:
+    """`ideal`, `default`, or a JSON file of RealityConfig fields (missing ones: default)."""
+    if isinstance(spec, RealityConfig):
+        return spec
+    if str(spec) in REALITY_PRESETS:
+        return REALITY_PRESETS[str(spec)]
+    path = Path(spec)
+    if not path.exists():
+        raise ValueError(
+            f"reality must be one of {sorted(REALITY_PRESETS)} or a JSON file, got {str(spec)!r}"
+        )
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"reality file {path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"reality file {path} must hold a JSON object of fields")
+    known = {f.name for f in dataclasses.fields(RealityConfig)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"reality file {path}: unknown fields {unknown}; known: {sorted(known)}")
+    return RealityConfig(**data)
+
+
+def mounted_camera(
+    nominal: GeometryConfig, reality: RealityConfig, rng: np.random.Generator
+) -> GeometryConfig:
+    """The camera as installed: the nominal geometry off by a mounting error drawn once."""
+    dx = rng.uniform(-1, 1) * reality.camera_lateral_error_m
+    dyaw = rng.uniform(-1, 1) * reality.camera_yaw_error_deg
+    return dataclasses.replace(
+        nominal, camera_x_m=nominal.camera_x_m + dx, camera_yaw_deg=nominal.camera_yaw_deg + dyaw
+    )
+
+
+class SimulatedMower:
+    """The plant: the unicycle with latency, gain error, noise, slip and a deadband.
+
+    `apply(v, ω)` sends one command and advances one control period, executing the command
+    sent `latency_steps` periods earlier (zero before the first). `stop()` sends zero and lets
+    the commands still in flight run out, as a real mower does after a stop is sent.
+    """
+
+    def __init__(
+        self, pose: tuple[float, float, float], reality: RealityConfig, dt: float,
+        rng: np.random.Generator,
+    ) -> None:  # fmt: skip
+        self.pose = tuple(float(p) for p in pose)
+        self.reality = reality
+        self.dt = dt
+        self.rng = rng
+        self.gain_v = 1.0 + rng.uniform(-1, 1) * reality.gain_error
+        self.gain_w = 1.0 + rng.uniform(-1, 1) * reality.gain_error
+        self.in_flight: deque[tuple[float, float]] = deque([(0.0, 0.0)] * reality.latency_steps)
+        self.trajectory = [self.pose]
+
+    def apply(self, v: float, omega: float) -> tuple[float, float, float]:
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise ValueError(f"command must be finite, got v={v!r}, ω={omega!r}")
+        self.in_flight.append((float(v), float(omega)))
+        v_cmd, w_cmd = self.in_flight.popleft()
+        r = self.reality
+        if abs(v_cmd) < r.deadband_m_s:
+            v_cmd = 0.0
+        v_act = v_cmd * self.gain_v * (1 + r.velocity_noise * self.rng.standard_normal())
+        w_act = w_cmd * self.gain_w * (1 + r.heading_rate_noise * self.rng.standard_normal())
+        self.pose = step_unicycle_one(*self.pose, v_act, w_act, self.dt)
+        self.trajectory.append(self.pose)
+        return self.pose
+
+    def stop(self) -> tuple[float, float, float]:
+        """Zero command; the in-flight commands still run (latency), then the mower halts."""
+        for _ in range(len(self.in_flight)):
+            self.apply(0.0, 0.0)
+        return self.pose

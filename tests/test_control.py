@@ -1,0 +1,216 @@
+import dataclasses
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from mowerlib.baselines import PController, PControllerConfig, tune_p_controller
+from mowerlib.control import (
+    ControlConfig,
+    ControlLoop,
+    RenderedCamera,
+    TruthReader,
+    VideoCamera,
+    run_closed_loop,
+)
+from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.reality import (
+    REALITY_PRESETS,
+    RealityConfig,
+    SimulatedMower,
+    load_reality,
+    mounted_camera,
+)
+from mowerlib.sim import ColorMarkerReader, DockingConfig
+from mowerlib.sim.kinematics import step_unicycle_one
+
+ACTIONS = DockingConfig().action_array
+IDEAL = REALITY_PRESETS["ideal"]
+
+
+def test_ideal_mower_is_the_exact_kinematics():
+    mower = SimulatedMower((0.1, -0.1, 0.2), IDEAL, 0.2, np.random.default_rng(0))
+    pose = (0.1, -0.1, 0.2)
+    for v, w in [(0.1, 0.3), (0.2, -0.6), (0.05, 0.0)]:
+        pose = step_unicycle_one(*pose, v, w, 0.2)
+        assert mower.apply(v, w) == pytest.approx(pose, abs=1e-15)
+
+
+def test_latency_delays_commands_and_stop_drains_them():
+    reality = dataclasses.replace(IDEAL, latency_steps=2)
+    mower = SimulatedMower((0.0, 0.0, 0.0), reality, 0.2, np.random.default_rng(0))
+    assert mower.apply(0.1, 0.0) == (0.0, 0.0, 0.0)  # nothing yet
+    assert mower.apply(0.1, 0.0) == (0.0, 0.0, 0.0)
+    assert mower.apply(0.0, 0.0)[1] == pytest.approx(0.02)  # the first command arrives
+    final = mower.stop()  # the second 0.1 m/s command is still in flight
+    assert final[1] == pytest.approx(0.04)
+
+
+def test_gain_error_noise_and_deadband():
+    reality = dataclasses.replace(IDEAL, gain_error=0.05, deadband_m_s=0.02)
+    gains = [SimulatedMower((0, 0, 0), reality, 0.2, np.random.default_rng(s)).gain_v
+             for s in range(200)]  # fmt: skip
+    assert 0.95 <= min(gains) and max(gains) <= 1.05 and np.std(gains) > 0.02
+    mower = SimulatedMower((0, 0, 0), reality, 0.2, np.random.default_rng(0))
+    assert mower.apply(0.015, 0.0) == (0.0, 0.0, 0.0)  # inside the deadband
+    noisy = dataclasses.replace(IDEAL, velocity_noise=0.05)
+    ys = [SimulatedMower((0, 0, 0), noisy, 0.2, np.random.default_rng(s)).apply(0.1, 0)[1]
+          for s in range(300)]  # fmt: skip
+    assert np.std(ys) / np.mean(ys) == pytest.approx(0.05, rel=0.25)
+
+
+def test_reality_presets_files_and_errors(tmp_path):
+    assert load_reality("ideal").latency_steps == 0 and load_reality("default").latency_steps == 1
+    default = load_reality("default")
+    assert default.gain_error >= 0.05 and default.velocity_noise >= 0.05
+    assert default.heading_rate_noise >= 0.05 and default.camera_lateral_error_m >= 0.003
+    assert default.camera_yaw_error_deg >= 0.2
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"latency_steps": 3, "reading_noise_px": 0.5}))
+    custom = load_reality(path)
+    assert custom.latency_steps == 3 and custom.reading_noise_px == 0.5
+    assert custom.gain_error == default.gain_error
+    path.write_text(json.dumps({"latency": 3}))
+    with pytest.raises(ValueError, match=r"unknown fields \['latency'\]"):
+        load_reality(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        load_reality(path)
+    with pytest.raises(ValueError, match="one of \\['default', 'ideal'\\] or a JSON file"):
+        load_reality("realistic")
+    with pytest.raises(ValueError, match="velocity_noise must be a finite number ≥ 0, got -0.1"):
+        RealityConfig(velocity_noise=-0.1)
+
+
+def test_mounted_camera_error_is_bounded():
+    reality = load_reality("default")
+    for seed in range(50):
+        cam = mounted_camera(GeometryConfig(), reality, np.random.default_rng(seed))
+        assert abs(cam.camera_x_m) <= 0.003 and abs(cam.camera_yaw_deg) <= 0.2
+
+
+def p_loop(**config):
+    return ControlLoop(PController(ACTIONS), ACTIONS, Geometry(), config=ControlConfig(**config))
+
+
+def test_p_controller_docks_through_the_loop_with_perfect_readings():
+    for start in [(0.2, -0.2, 30.0), (-0.2, 0.2, -30.0), (0.0, 0.0, 15.0)]:
+        pose = (start[0], start[1], math.radians(start[2]))
+        mower = SimulatedMower(pose, IDEAL, 0.2, np.random.default_rng(0))
+        truth = TruthReader(GeometryConfig(), IDEAL, seed=0)
+        out = run_closed_loop(p_loop(assumed_latency_steps=0), mower, truth=truth)
+        x, y, th = out.final_pose
+        assert out.reason == "observed_y"
+        assert abs(x) < 0.02 and abs(math.degrees(th)) < 3 and abs(y - 1.0) < 0.01
+
+
+def test_loop_stops_on_observed_not_true_y():
+    # the camera is really 5 cm further from the station than the software assumes, so the
+    # observed Y is off: the loop must act on what it observes
+    true_camera = dataclasses.replace(GeometryConfig(), camera_y_m=2.45)
+    truth = TruthReader(true_camera, IDEAL, seed=0)
+    loop = p_loop(stop_rule="paper", slow_zone_m=0.0, assumed_latency_steps=0)
+    mower = SimulatedMower((0.0, 0.0, 0.0), IDEAL, 0.2, np.random.default_rng(0))
+    out = run_closed_loop(loop, mower, truth=truth)
+    observed = Geometry().estimate_pose(truth.read(out.final_pose))[0]
+    assert out.reason == "observed_y" and observed[1] >= 1.0
+    assert out.final_pose[1] > 1.03  # the true Y passed the line by about the offset
+
+
+def test_predictive_stop_lands_nearer_the_line_with_latency():
+    reality = dataclasses.replace(IDEAL, latency_steps=1)
+    errors = {}
+    for rule in ("paper", "predictive"):
+        loop = p_loop(stop_rule=rule, slow_zone_m=0.0)
+        mower = SimulatedMower((0.0, 0.013, 0.0), reality, 0.2, np.random.default_rng(0))
+        out = run_closed_loop(loop, mower, truth=TruthReader(GeometryConfig(), IDEAL, 0))
+        errors[rule] = abs(out.final_pose[1] - 1.0)
+    assert errors["predictive"] < errors["paper"] and errors["predictive"] <= 0.02
+
+
+def test_dropped_detections_stop_the_mower_safely():
+    loop = p_loop(max_missed_in_row=4)
+    good = Geometry().marker_centers(np.array([0.0, 0.0, 0.0]))[0]
+    for _ in range(3):
+        d = loop.step(readings=good)
+        assert not d.stop and d.v > 0
+    lost = np.full(4, np.nan)
+    decisions = [loop.step(readings=lost) for _ in range(4)]
+    assert all(not d.stop for d in decisions[:3])
+    assert decisions[3].stop and decisions[3].reason == "markers_lost"
+    assert decisions[3].v == 0 and decisions[3].omega == 0
+    np.testing.assert_allclose(decisions[0].readings, good)  # held while missing
+    with pytest.raises(RuntimeError, match="stopped"):
+        loop.step(readings=good)
+
+
+def test_one_missed_marker_holds_its_last_reading():
+    loop = p_loop()
+    good = Geometry().marker_centers(np.array([0.05, 0.1, 0.1]))[0]
+    loop.step(readings=good)
+    half = good.copy()
+    half[2:] = np.nan
+    d = loop.step(readings=half)
+    assert d.missed == 1 and not d.stop
+    np.testing.assert_allclose(d.readings, good)
+
+
+def test_loop_waits_without_moving_until_markers_are_seen():
+    loop = p_loop(max_missed_in_row=3)
+    d = loop.step(readings=np.full(4, np.nan))
+    assert not d.stop and d.v == 0 and d.reason == "waiting_for_markers"
+
+
+def test_loop_rejects_mismatched_policy_and_bad_input():
+    class Small:
+        n_actions = 5
+
+        def act(self, obs):
+            return 0
+
+    with pytest.raises(ValueError, match="policy has 5 actions but the loop's action table has 21"):
+        ControlLoop(Small(), ACTIONS)
+    with pytest.raises(ValueError, match="stop_rule must be one of"):
+        ControlConfig(stop_rule="eventually")
+    loop = p_loop()
+    with pytest.raises(ValueError, match="4 numbers"):
+        loop.step(readings=[0.1, 0.2])
+    with pytest.raises(ValueError, match="no reader"):
+        loop.step(frame=np.zeros((180, 320, 3), np.uint8))
+
+
+def test_loop_runs_on_a_video_file_with_a_color_reader(tmp_path):
+    path = tmp_path / "approach.avi"
+    camera = RenderedCamera("sim", GeometryConfig(), seed=0)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 5, (320, 180))
+    for k in range(6):
+        writer.write(camera.capture((0.0, 0.1 * k, 0.0))[..., ::-1])
+    writer.release()
+    video = VideoCamera(str(path))
+    loop = ControlLoop(PController(ACTIONS), ACTIONS, reader=ColorMarkerReader())
+    decisions = []
+    while (frame := video.capture()) is not None:
+        assert frame.shape == (180, 320, 3) and frame.dtype == np.uint8
+        decisions.append(loop.step(frame=frame))
+    video.close()
+    assert len(decisions) == 6 and all(d.missed == 0 for d in decisions)
+    ys = [d.observed_pose[1] for d in decisions]
+    assert np.all(np.diff(ys) > 0.07)  # the observed pose follows the video
+    with pytest.raises(FileNotFoundError):
+        VideoCamera(str(tmp_path / "missing.avi"))
+
+
+def test_field_camera_scene_is_fixed_within_a_trial():
+    camera = RenderedCamera("field", GeometryConfig(), seed=3)
+    a = camera.capture((0.0, 0.0, 0.0)).astype(int)
+    b = camera.capture((0.0, 0.0, 0.0)).astype(int)
+    assert np.abs(a - b).mean() < 1.0  # same scene; only sensor noise (none here) would differ
+
+
+def test_p_controller_tuning_uses_random_starts_and_finds_working_gains():
+    best, results = tune_p_controller(n_starts=60, k_lateral=(2.0, 10.0), k_heading=(-2.0, 6.0))
+    assert len(results) == 4
+    top = max(r["success_rate"] for r in results)
+    assert top >= 0.95 and isinstance(best, PControllerConfig)

@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: reproduce reproduce-smoke test lint venv clean
+.PHONY: reproduce reproduce-smoke test lint venv clean system-deps
 
 venv: $(VENV)/.installed
 
@@ -24,7 +24,16 @@ reproduce-smoke: $(VENV)/.installed
 lint: $(VENV)/.installed
 	$(BIN)/ruff check .
 
-test: $(VENV)/.installed
+# Debian packages the tests need (a real Mosquitto broker); installed when missing.
+system-deps:
+	@command -v mosquitto >/dev/null 2>&1 && command -v mosquitto_pub >/dev/null 2>&1 || { \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mosquitto mosquitto-clients; \
+		else \
+			echo "mosquitto is missing: run 'sudo apt-get install mosquitto mosquitto-clients'" >&2; exit 1; \
+		fi; }
+
+test: $(VENV)/.installed system-deps
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
 

@@ -1,0 +1,242 @@
+"""The controller's MQTT client: velocity commands out, the mower's state in.
+
+- Commands go out at QoS 0 (a velocity is only worth its moment: nothing queued is ever
+  replayed after a reconnect), each with the session, the next sequence number and the time
+  stamp of the tick it belongs to.
+- `run(source)` calls `source(tick)` on a drift-free 5 Hz schedule (`Ticker`) and sends
+  what it returns; `None` ends the run.
+- The status topic carries `online` (retained) on every connect and `offline` as the
+  Last Will (retained), so a crash reads `offline` to the mower and to anyone watching.
+- `close()` sends a zero-velocity command, then `offline`, then disconnects.
+- paho reconnects on its own with a short bounded backoff (0.1 s doubling to 1 s); while
+  disconnected, commands are dropped (and counted), not queued.
+- Every paho callback is guarded: an exception is logged, paho's network thread lives on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import queue
+import secrets
+import signal
+import threading
+import time
+from collections.abc import Callable
+
+from mowerlib.mqtt import schema
+from mowerlib.mqtt.schema import Rejected, Topics
+from mowerlib.mqtt.transport import (
+    MqttEndpoint,
+    Tick,
+    Ticker,
+    connect,
+    guarded,
+    new_client,
+    parse_broker,
+    read_password,
+)
+from mowerlib.reality import RealityConfig
+
+__all__ = ["ControllerClient", "CommandSource", "main_constant"]
+
+log = logging.getLogger(__name__)
+PERIOD_S = 0.2  # 5 Hz, the paper's command rate
+
+CommandSource = Callable[[Tick], "tuple[float, float] | None"]
+
+
+class ControllerClient:
+    """One controller run = one session. Use as a context manager, or `connect`/`close`."""
+
+    def __init__(self, endpoint: MqttEndpoint, mower_id: str, period_s: float = PERIOD_S,
+                 on_state: Callable[[schema.State], None] | None = None) -> None:  # fmt: skip
+        self.endpoint = endpoint
+        self.topics = Topics(mower_id)
+        self.period_s = period_s
+        self.session = secrets.token_hex(6)
+        self.client_id = f"ctl-{mower_id}-{self.session}"[:32]
+        self.seq = 0
+        self.sent = 0
+        self.dropped = 0  # commands not sent because the broker was not reachable
+        self.on_state = on_state
+        self.states: queue.Queue[schema.State] = queue.Queue()
+        self.last_state: schema.State | None = None
+        self.mower_status: schema.Status | None = None
+        self.bad_states: int = 0
+        self.callback_errors: list[Exception] = []
+        self.connected = threading.Event()
+        self.connects = 0
+        # (seq, deadline monotonic, publish monotonic, publish wall) when record_ticks is set
+        self.tick_log: list[tuple[int, float, float, float]] = []
+        self.record_ticks = False
+        self._publish_lock = threading.Lock()
+        self.client = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def connect(self, wait_s: float | None = 5.0) -> ControllerClient:
+        offline = self._status("offline")
+        self.client = new_client(self.endpoint, self.client_id,
+                                 (self.topics.status_controller, offline))  # fmt: skip
+        self.client.on_connect = guarded(self._on_connect, "controller", self.callback_errors)
+        self.client.on_disconnect = guarded(self._on_disconnect, "controller",
+                                            self.callback_errors)  # fmt: skip
+        self.client.on_message = guarded(self._on_message, "controller", self.callback_errors)
+        connect(self.client, self.endpoint)
+        if wait_s is not None and not self.connected.wait(wait_s):
+            self.client.loop_stop()
+            raise TimeoutError(f"controller could not connect to {self.endpoint} in {wait_s} s")
+        return self
+
+    def close(self) -> None:
+        """Zero velocity, `offline`, disconnect."""
+        if self.client is None:
+            return
+        if self.connected.is_set():
+            info = self.send(0.0, 0.0)
+            if info is not None:
+                info.wait_for_publish(1.0)
+            self.client.publish(self.topics.status_controller, self._status("offline"), qos=1,
+                                retain=True).wait_for_publish(1.0)  # fmt: skip
+        self.client.disconnect()
+        self.client.loop_stop()
+        self.client = None
+
+    def __enter__(self) -> ControllerClient:
+        return self.connect()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ paho callbacks
+    def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
+        if reason_code.is_failure:
+            log.error("controller: broker refused the connection: %s", reason_code)
+            return
+        t = self.topics
+        client.subscribe([(t.state, 0), (t.status_mower, 1)])
+        client.publish(t.status_controller, self._status("online"), qos=1, retain=True)
+        self.connects += 1
+        log.info("controller %s: connected (session %s)", self.client_id, self.session)
+        self.connected.set()
+
+    def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
+        self.connected.clear()
+        log.warning("controller: disconnected from the broker (%s)", reason_code)
+
+    def _on_message(self, client, userdata, message) -> None:
+        if not message.payload:
+            return
+        try:
+            if message.topic == self.topics.state:
+                state = schema.parse_state(message.payload)
+                self.last_state = state
+                self.states.put(state)
+                if self.on_state is not None:
+                    self.on_state(state)
+            elif message.topic == self.topics.status_mower:
+                self.mower_status = schema.parse_status(message.payload)
+        except Rejected as exc:
+            self.bad_states += 1
+            log.warning("controller: bad message on %s: %s", message.topic, exc)
+
+    # ------------------------------------------------------------------ sending
+    def _status(self, status: str) -> bytes:
+        return schema.encode(schema.Status("controller", status, self.client_id, time.time()))
+
+    def send(self, v: float, omega: float, sent_at: float | None = None):
+        """Publish one command (QoS 0); returns paho's MessageInfo, or None when the broker
+        is not reachable (the command is dropped, not queued)."""
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise ValueError(f"a command must be finite, got v={v!r}, ω={omega!r}")
+        with self._publish_lock:
+            if self.client is None or not self.connected.is_set():
+                self.dropped += 1
+                return None
+            self.seq += 1
+            cmd = schema.Command(self.session, self.seq, time.time() if sent_at is None
+                                 else sent_at, float(v), float(omega))  # fmt: skip
+            info = self.client.publish(self.topics.cmd, schema.encode(cmd), qos=0)
+            self.sent += 1
+            return info
+
+    def estop(self, action: str = "stop"):
+        msg = schema.Estop(action, time.time())
+        return self.client.publish(self.topics.estop, schema.encode(msg), qos=1)
+
+    def sim_reset(self, trial: int, pose, seed, reality: RealityConfig):
+        msg = schema.SimReset("reset", self.session, trial, time.time(),
+                              tuple(float(p) for p in pose), seed, reality)  # fmt: skip
+        return self.client.publish(self.topics.sim, schema.encode(msg), qos=1)
+
+    def sim_stop(self, trial: int):
+        msg = schema.SimStop("stop", self.session, trial, time.time())
+        return self.client.publish(self.topics.sim, schema.encode(msg), qos=1)
+
+    def run(self, source: CommandSource, stop: threading.Event | None = None,
+            max_ticks: int | None = None) -> int:  # fmt: skip
+        """Send `source(tick)` every period on a drift-free schedule until the source
+        returns None, `stop` is set or `max_ticks` ran; returns the number of ticks."""
+        ticker = Ticker(self.period_s)
+        ticks = 0
+        while max_ticks is None or ticks < max_ticks:
+            tick = ticker.wait(stop)
+            if tick is None:
+                break
+            command = source(tick)
+            if command is None:
+                break
+            t_mono, t_wall = time.monotonic(), time.time()
+            info = self.send(*command, sent_at=tick.wall_time)
+            if self.record_ticks and info is not None:
+                self.tick_log.append((self.seq, tick.deadline, t_mono, t_wall))
+            ticks += 1
+        return ticks
+
+
+# ---------------------------------------------------------------------- a constant driver
+def main_constant(argv: list[str] | None = None) -> int:
+    """A controller that sends one constant (v, ω) at 5 Hz until SIGTERM — for the fault
+    tests and the latency benchmark (`python -m mowerlib.mqtt.controller`)."""
+    parser = argparse.ArgumentParser(prog="python -m mowerlib.mqtt.controller")
+    parser.add_argument("--broker", required=True)
+    parser.add_argument("--id", default="mower1")
+    parser.add_argument("--user", default="controller")
+    parser.add_argument("--password", default=None)
+    parser.add_argument("--password-file", default=None)
+    parser.add_argument("--v", type=float, default=0.1)
+    parser.add_argument("--omega", type=float, default=0.0)
+    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument(
+        "--tick-log",
+        default=None,
+        help="at exit, write 'seq deadline_mono publish_mono publish_wall' lines",
+    )
+    args = parser.parse_args(argv)
+    logging.basicConfig(level="INFO", format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    host, port = parse_broker(args.broker)
+    endpoint = MqttEndpoint(host, port, args.user, read_password(args.password, args.password_file))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.duration is not None:
+        threading.Timer(args.duration, stop.set).start()
+    controller = ControllerClient(endpoint, args.id).connect(wait_s=10.0)
+    controller.record_ticks = args.tick_log is not None
+
+    print(f"controller session {controller.session} sending ({args.v}, {args.omega})",
+          flush=True)  # fmt: skip
+    try:
+        controller.run(lambda tick: (args.v, args.omega), stop)
+    finally:
+        controller.close()
+        if args.tick_log is not None:
+            with open(args.tick_log, "w") as f:
+                f.writelines(" ".join(repr(x) for x in row) + "\n" for row in controller.tick_log)
+    print(f"sent {controller.sent}, dropped {controller.dropped}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main_constant())

@@ -1,0 +1,84 @@
+"""The motors behind a small interface, and the simulated drive that plays them.
+
+A real mower plugs in by implementing `MotorDriver` (two methods) for its motor controller;
+the mower node never needs to know which drive it has.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from mowerlib.reality import RealityConfig, SimulatedMower
+
+__all__ = ["MotorDriver", "SimulatedDrive", "make_simulated_mower", "DT_S"]
+
+DT_S = 0.2  # the control period (5 Hz), as in the in-process runner
+
+
+@runtime_checkable
+class MotorDriver(Protocol):
+    """What the mower node drives. Both calls must return quickly (they run on the MQTT
+    thread or the watchdog's)."""
+
+    def set_velocity(self, v: float, omega: float) -> None:
+        """Command forward speed v (m/s) and turn rate ω (rad/s, counter-clockwise)."""
+
+    def stop(self) -> None:
+        """Bring the motors to zero velocity (the fail-safe state)."""
+
+
+def make_simulated_mower(
+    pose: tuple[float, float, float], reality: RealityConfig, seed, dt: float = DT_S
+) -> SimulatedMower:
+    """The virtual mower exactly as an in-process trial builds it:
+    `SimulatedMower(pose, reality, dt, np.random.default_rng(seed))`.
+
+    `seed` is anything `np.random.default_rng` takes that survives JSON: an int or a list of
+    ints. An in-process run that wants the same trajectory must build its mower with this
+    function (or the same expression) and the same seed.
+    """
+    return SimulatedMower(tuple(float(p) for p in pose), reality, dt, np.random.default_rng(seed))
+
+
+class SimulatedDrive:
+    """`SimulatedMower` as a motor driver.
+
+    - lockstep: each `set_velocity` is one `SimulatedMower.apply` (one 0.2 s step); `stop`
+      is `SimulatedMower.stop()` (zero, and the commands in flight run out) — exactly what
+      `run_closed_loop` does with the same calls.
+    - realtime: `set_velocity` / `stop` only set the held command; `advance()`, called by
+      the node's 5 Hz physics timer, applies it for one step.
+    """
+
+    def __init__(self, mower: SimulatedMower, lockstep: bool) -> None:
+        self.mower = mower
+        self.lockstep = lockstep
+        self.command = (0.0, 0.0)
+
+    def reset(self, mower: SimulatedMower) -> None:
+        self.mower = mower
+        self.command = (0.0, 0.0)
+
+    def set_velocity(self, v: float, omega: float) -> None:
+        self.command = (float(v), float(omega))
+        if self.lockstep:
+            self.mower.apply(v, omega)
+
+    def stop(self) -> None:
+        self.command = (0.0, 0.0)
+        if self.lockstep:
+            self.mower.stop()
+
+    def advance(self) -> None:
+        """Realtime: one physics step with the held command."""
+        self.mower.apply(*self.command)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return self.mower.pose
+
+    @property
+    def trajectory(self) -> list[tuple[float, float, float]]:
+        return self.mower.trajectory

@@ -1,0 +1,210 @@
+"""Closed-loop trials over MQTT, in lockstep: the same run as `run_closed_loop`, through a
+real broker.
+
+`run_closed_loop(loop, mower, camera, truth)` in process; here the `SimulatedMower` lives in a
+lockstep mower node on the far side of Mosquitto, and the controller side only sees what the
+node reports. Each iteration:
+
+1. the frame is rendered (or the truth read) at the pose of the last state message;
+2. the loop decides; its (v, ω) goes out as a command;
+3. the node applies it (one `SimulatedMower.apply`) and publishes the new pose.
+
+A stop decision sends a sim `stop` (the node calls `SimulatedMower.stop()`, the commands in
+flight run out) and the final state is the outcome. Poses travel as JSON `repr` floats, so
+they arrive bit for bit, and the node builds its mower with `make_simulated_mower(pose,
+reality, seed)` = `SimulatedMower(pose, reality, 0.2, np.random.default_rng(seed))`: the
+in-process run that builds its mower the same way gives the identical `LoopOutcome`
+(final pose, steps, reason, missed count and trajectory).
+
+A run is refused, not silently different, if the node stopped the mower by itself mid-trial
+(watchdog, estop, a lost controller) or clamped a command.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import time
+
+from mowerlib.control import ControlLoop, LoopOutcome, RenderedCamera, TruthReader
+from mowerlib.mqtt.broker import MosquittoBroker
+from mowerlib.mqtt.controller import ControllerClient
+from mowerlib.mqtt.node import MowerNode, MowerNodeConfig
+from mowerlib.mqtt.schema import State
+from mowerlib.mqtt.transport import MqttEndpoint
+from mowerlib.reality import RealityConfig
+
+__all__ = ["LockstepRig", "run_closed_loop_mqtt", "LockstepError"]
+
+log = logging.getLogger(__name__)
+
+
+class LockstepError(RuntimeError):
+    pass
+
+
+class LockstepRig:
+    """A broker, a lockstep mower node and a controller, kept up across many trials.
+
+    - `broker=None`: start a private Mosquitto (`MosquittoBroker`), stopped on close;
+      a `MosquittoBroker`: use it (its controller and mower users);
+      otherwise give `controller_endpoint` (and `mower_endpoint` when `start_node`).
+    - `start_node=False`: a lockstep node is already running (`mowerlib mower --mode
+      lockstep --id ID`), e.g. on another machine.
+
+    Lockstep time is virtual, so the rig's own node gets a longer watchdog and max age than
+    the realtime defaults (0.5 s, 0.25 s): a loaded machine's pause must not become a stop
+    that the in-process run does not have. The fault tests use the realtime defaults.
+    """
+
+    def __init__(
+        self,
+        broker: MosquittoBroker | None = None,
+        mower_id: str = "sim",
+        controller_endpoint: MqttEndpoint | None = None,
+        mower_endpoint: MqttEndpoint | None = None,
+        start_node: bool = True,
+        watchdog_s: float = 2.0,
+        max_age_s: float | None = 1.0,
+        timeout_s: float = 10.0,
+    ) -> None:
+        self._own_broker = broker is None and controller_endpoint is None
+        self.broker = MosquittoBroker() if self._own_broker else broker
+        if controller_endpoint is None:
+            if self.broker is None:
+                raise ValueError("give a broker or a controller_endpoint")
+            controller_endpoint = self.broker.endpoint("controller")
+            mower_endpoint = mower_endpoint or self.broker.endpoint("mower")
+        if start_node and mower_endpoint is None:
+            raise ValueError("start_node needs the mower's endpoint (mower_endpoint)")
+        self.mower_id = mower_id
+        self.controller_endpoint = controller_endpoint
+        self.mower_endpoint = mower_endpoint
+        self.start_node = start_node
+        self.node_config = MowerNodeConfig(mower_id=mower_id, mode="lockstep",
+                                           watchdog_s=watchdog_s, max_age_s=max_age_s)  # fmt: skip
+        self.timeout_s = timeout_s
+        self.node: MowerNode | None = None
+        self.controller: ControllerClient | None = None
+        self.trial = 0
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> LockstepRig:
+        try:
+            if self._own_broker:
+                self.broker.start()
+            if self.start_node:
+                self.node = MowerNode(self.mower_endpoint, self.node_config).start()
+            self.controller = ControllerClient(self.controller_endpoint, self.mower_id).connect()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.controller is not None:
+            self.controller.close()
+            self.controller = None
+        if self.node is not None:
+            self.node.close()
+            self.node = None
+        if self._own_broker and self.broker is not None:
+            self.broker.close()
+
+    # ------------------------------------------------------------------ one trial
+    def run(
+        self,
+        loop: ControlLoop,
+        start_pose: tuple[float, float, float],
+        reality: RealityConfig,
+        seed,
+        camera: RenderedCamera | None = None,
+        truth: TruthReader | None = None,
+    ) -> LoopOutcome:
+        """One closed-loop trial from `start_pose` (X m, Y m, θ rad) with a mower built as
+        `make_simulated_mower(start_pose, reality, seed)`."""
+        if (camera is None) == (truth is None):
+            raise ValueError("give exactly one of camera (with a detector) or truth readings")
+        if self.controller is None:
+            raise RuntimeError("use the rig as a context manager: with LockstepRig() as rig")
+        self.trial += 1
+        trial = self.trial
+        self.controller.sim_reset(trial, start_pose, seed, reality)
+        state = self._wait(trial, "reset")
+        trajectory = [state.pose]
+        clamped = state.clamped
+        loop.reset()
+        while True:
+            pose = trajectory[-1]
+            if camera is not None:
+                decision = loop.step(frame=camera.capture(pose))
+            else:
+                decision = loop.step(readings=truth.read(pose))
+            if decision.stop:
+                self.controller.sim_stop(trial)
+                final = self._wait(trial, "stop", trajectory)
+                return LoopOutcome(final.pose, loop.steps, decision.reason, loop.missed_total,
+                                   trajectory)  # fmt: skip
+            if self.controller.send(decision.v, decision.omega) is None:
+                raise LockstepError("the controller lost the broker mid-trial")
+            state = self._wait(trial, "step", trajectory)
+            if state.clamped != clamped:
+                raise LockstepError(
+                    f"the mower clamped ({decision.v}, {decision.omega}) to its limits: the "
+                    "run is no longer the in-process one; widen the node's VelocityLimits"
+                )
+
+    def _wait(self, trial: int, event: str, trajectory: list | None = None) -> State:
+        """The next state of `trial` with `event`; "step" states on the way extend
+        `trajectory` (one per simulation step, drained in-flight commands included)."""
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            try:
+                state = self.controller.states.get(timeout=max(remaining, 0.0))
+            except queue.Empty:
+                raise TimeoutError(
+                    f"no '{event}' state from mower {self.mower_id} for trial {trial} within "
+                    f"{self.timeout_s} s; is a lockstep node running? (its counts so far: "
+                    f"{self.controller.last_state and self.controller.last_state.rejected})"
+                ) from None
+            if state.trial != trial or state.mode != "lockstep":
+                continue  # a previous trial's late state, or another node
+            if state.event == "step" and trajectory is not None:
+                if state.step != len(trajectory):
+                    raise LockstepError(f"trial {trial}: state step {state.step} arrived, "
+                                        f"expected {len(trajectory)}")  # fmt: skip
+                trajectory.append(state.pose)
+            if state.event == "stop" and (event != "stop" or state.stop_reason != "sim_stop"):
+                raise LockstepError(
+                    f"trial {trial}: the mower stopped by itself ({state.stop_reason}); the "
+                    "run is no longer the in-process one"
+                )
+            if state.event == event:
+                return state
+
+
+def run_closed_loop_mqtt(
+    loop: ControlLoop,
+    start_pose: tuple[float, float, float],
+    reality: RealityConfig,
+    seed,
+    camera: RenderedCamera | None = None,
+    truth: TruthReader | None = None,
+    rig: LockstepRig | None = None,
+    **rig_options,
+) -> LoopOutcome:
+    """`run_closed_loop` over MQTT: the same outcome as
+    `run_closed_loop(loop, make_simulated_mower(start_pose, reality, seed), camera, truth)`.
+
+    With no `rig`, a private one (own Mosquitto, own lockstep node; `rig_options` go to
+    `LockstepRig`) is started and stopped around this one trial; for many trials keep one
+    `LockstepRig` open and call its `run`.
+    """
+    if rig is not None:
+        return rig.run(loop, start_pose, reality, seed, camera, truth)
+    with LockstepRig(**rig_options) as own:
+        return own.run(loop, start_pose, reality, seed, camera, truth)

@@ -242,7 +242,7 @@ class MowerNode:
         try:
             self.drive.set_velocity(ok.v, ok.omega)
         except Exception:
-            self._stop("drive_error")
+            self._stop("drive_error", force=True)
             raise
         self.stopped = False
         self.stop_reason = ""

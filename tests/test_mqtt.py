@@ -1,0 +1,422 @@
+"""The MQTT link end to end, against a real Mosquitto (no mocks).
+
+Mosquitto must be installed (`apt-get install -y mosquitto mosquitto-clients`); without it
+these tests fail with that hint rather than skip.
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import paho.mqtt.client as mqtt
+import pytest
+
+from mowerlib.baselines import PController
+from mowerlib.control import ControlLoop, RenderedCamera, TruthReader, run_closed_loop
+from mowerlib.geometry import GeometryConfig
+from mowerlib.mqtt import (
+    ControllerClient,
+    LockstepRig,
+    MosquittoBroker,
+    MowerNode,
+    MowerNodeConfig,
+    make_simulated_mower,
+)
+from mowerlib.mqtt.broker import find_mosquitto
+from mowerlib.mqtt.drive import SimulatedDrive
+from mowerlib.mqtt.schema import parse_status
+from mowerlib.reality import REALITY_PRESETS, load_reality, mounted_camera
+from mowerlib.sim import ColorMarkerReader, DockingConfig
+
+ACTIONS = DockingConfig().action_array
+IDEAL = REALITY_PRESETS["ideal"]
+V_MAX, OMEGA_MAX, DT = 0.3, 1.0, 0.2  # the node's default limits and step
+
+
+@pytest.fixture(scope="module")
+def broker():
+    find_mosquitto()  # raises MosquittoNotFound with the apt-get hint: fail, don't skip
+    find_mosquitto("mosquitto_pub")
+    with MosquittoBroker() as b:
+        yield b
+
+
+def wait_until(predicate, timeout_s=3.0, step_s=0.005):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step_s)
+    return predicate()
+
+
+class Observer:
+    """A read-only client (the `observer` user) that keeps the last payload per topic."""
+
+    def __init__(self, broker, topic):
+        e = broker.endpoint("observer")
+        self.last = {}
+        self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, protocol=mqtt.MQTTv5)
+        self.client.username_pw_set(e.username, e.password)
+        self.client.reconnect_delay_set(0.1, 0.5)
+        self.client.on_connect = lambda c, *a: c.subscribe(topic, qos=1)
+        self.client.on_message = lambda c, u, m: self.last.__setitem__(m.topic, m.payload)
+        self.client.connect(e.host, e.port, keepalive=5)
+        self.client.loop_start()
+
+    def status(self, topic):
+        payload = self.last.get(topic)
+        return parse_status(payload).status if payload else None
+
+    def close(self):
+        self.client.disconnect()
+        self.client.loop_stop()
+
+
+def controller_process(broker, mower_id, tmp_path, v=0.1, omega=0.0):
+    """`python -m mowerlib.mqtt.controller`: a controller sending (v, ω) at 5 Hz."""
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    out = open(tmp_path / f"controller-{mower_id}.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mowerlib.mqtt.controller", "--broker", broker.address,
+         "--id", mower_id, "--v", str(v), "--omega", str(omega)],
+        env=env, stdout=out, stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    out.close()
+    return proc
+
+
+def applies(node, after=-math.inf):
+    return [e for e in list(node.events) if e.kind == "apply" and e.wall_time > after]
+
+
+def stops(node, after=-math.inf):
+    return [e for e in list(node.events) if e.kind == "stop" and e.wall_time > after]
+
+
+def realtime_node(broker, mower_id):
+    config = MowerNodeConfig(mower_id=mower_id, mode="realtime", reality=IDEAL)
+    return MowerNode(broker.endpoint("mower"), config).start()
+
+
+# ---------------------------------------------------------------------- end to end
+def test_controller_to_mower_and_state_back(broker):
+    reality = load_reality("default")
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="e2e", mode="lockstep"))
+    with node, ControllerClient(broker.endpoint("controller"), "e2e") as ctl:
+        ctl.sim_reset(1, (0.05, -0.1, 0.2), 11, reality)
+        state = ctl.states.get(timeout=3)
+        assert (state.event, state.trial, state.pose) == ("reset", 1, (0.05, -0.1, 0.2))
+        local = make_simulated_mower((0.05, -0.1, 0.2), reality, 11)
+        for v, w in [(0.1, 0.3), (0.2, -0.6), (0.05, 0.0)]:
+            ctl.send(v, w)
+            state = ctl.states.get(timeout=3)
+            assert state.event == "step" and state.applied_session == ctl.session
+            assert state.applied_seq == ctl.seq and state.pose == local.apply(v, w)
+        assert state.accepted == 3 and state.rejected == {} and not state.stopped
+    assert node.stopped  # the controller's clean close (zero, then offline) stopped it
+
+
+def test_lockstep_over_mqtt_is_the_in_process_run_bit_for_bit(broker):
+    reality = load_reality("default")
+    starts = [(0.2, -0.2, 30.0), (-0.2, 0.2, -30.0), (0.0, 0.0, 15.0), (0.1, -0.1, -15.0)]
+    with LockstepRig(broker, mower_id="bits") as rig:
+        for i, (x, y, th) in enumerate(starts):
+            pose, seed = (x, y, math.radians(th)), [7, i]
+            runs = []
+            for runner in ("inproc", "mqtt"):
+                loop = ControlLoop(PController(ACTIONS), ACTIONS)
+                truth = TruthReader(GeometryConfig(), reality, seed=i)
+                if runner == "inproc":
+                    mower = make_simulated_mower(pose, reality, seed)
+                    runs.append(run_closed_loop(loop, mower, truth=truth))
+                else:
+                    runs.append(rig.run(loop, pose, reality, seed, truth=truth))
+            a, b = runs
+            assert a.final_pose == b.final_pose  # exact, not approx
+            assert a.trajectory == b.trajectory and len(a.trajectory) > 20
+            assert (a.steps, a.reason, a.missed) == (b.steps, b.reason, b.missed)
+            assert a.reason == "observed_y"
+
+
+def test_lockstep_with_rendered_frames_matches_too(broker):
+    reality = load_reality("default")
+    cam_cfg = mounted_camera(GeometryConfig(), reality, np.random.default_rng(5))
+    pose, seed = (0.15, -0.1, math.radians(20)), 5
+    runs = []
+    with LockstepRig(broker, mower_id="frames") as rig:
+        for runner in ("inproc", "mqtt"):
+            loop = ControlLoop(PController(ACTIONS), ACTIONS, reader=ColorMarkerReader())
+            camera = RenderedCamera("sim", cam_cfg, seed, reality.image_noise_sigma)
+            if runner == "inproc":
+                runs.append(run_closed_loop(loop, make_simulated_mower(pose, reality, seed),
+                                            camera=camera))  # fmt: skip
+            else:
+                runs.append(rig.run(loop, pose, reality, seed, camera=camera))
+    assert runs[0].final_pose == runs[1].final_pose and runs[0].steps == runs[1].steps
+
+
+# ---------------------------------------------------------------------- faults
+def test_kill_9_controller_stops_mower_and_status_reads_offline(broker, tmp_path):
+    observer = Observer(broker, "mower/k9/status/#")
+    node = realtime_node(broker, "k9")
+    proc = controller_process(broker, "k9", tmp_path)
+    try:
+        assert wait_until(lambda: len(applies(node)) >= 3, 10), "controller never drove"
+        assert not node.stopped and node.drive.command == (0.1, 0.0)
+        assert observer.status("mower/k9/status/controller") == "online"
+        t_kill = time.time()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        assert wait_until(lambda: node.stopped, 1.0)
+        stop = stops(node, t_kill)[0]
+        assert stop.wall_time - t_kill <= 0.6 and node.drive.command == (0.0, 0.0)
+        assert stop.reason in ("controller_offline", "watchdog")
+        assert not applies(node, stop.wall_time)
+        assert wait_until(lambda: observer.status("mower/k9/status/controller") == "offline")
+        pose = node.drive.pose
+        time.sleep(0.5)  # a stopped realtime mower stays put (ideal reality: no latency)
+        assert node.drive.pose == pose
+    finally:
+        proc.kill()
+        node.close()
+        observer.close()
+
+
+def test_broker_outage_stops_mower_and_both_sides_reconnect(tmp_path):
+    with MosquittoBroker() as own:
+        node = realtime_node(own, "out")
+        proc = controller_process(own, "out", tmp_path)
+        try:
+            assert wait_until(lambda: len(applies(node)) >= 3, 10)
+            before = applies(node)[-1]
+            t_down = time.time()
+            own.stop()
+            assert wait_until(lambda: node.stopped, 1.0)
+            stop = stops(node, t_down)[0]
+            assert stop.wall_time - t_down <= 0.6 and node.drive.command == (0.0, 0.0)
+            time.sleep(max(0.0, 3.0 - (time.time() - t_down)))
+            assert not applies(node, t_down)  # nothing arrives while the broker is down
+            t_up = time.time()
+            own.start()
+            assert wait_until(lambda: len(applies(node, t_up)) >= 3, 5.0), "no reconnect"
+            assert node.connected.is_set() and not node.stopped
+            after = applies(node, t_down)
+            # no command from before the outage is applied after it
+            assert all(e.sent_at >= t_up for e in after)
+            assert all(e.session == before.session and e.seq > before.seq for e in after)
+        finally:
+            proc.kill()
+            node.close()
+
+
+def test_sigstop_controller_backlog_is_rejected_as_stale(broker, tmp_path):
+    node = realtime_node(broker, "pause")
+    proc = controller_process(broker, "pause", tmp_path)
+    try:
+        assert wait_until(lambda: len(applies(node)) >= 3, 10)
+        proc.send_signal(signal.SIGSTOP)
+        t_pause = time.time()
+        assert wait_until(lambda: node.stopped, 1.0)
+        last = applies(node)[-1]
+        stop = stops(node, t_pause)[0]
+        assert stop.reason == "watchdog" and stop.wall_time - last.wall_time <= 0.6
+        time.sleep(max(0.0, 2.0 - (time.time() - t_pause)))
+        t_resume = time.time()
+        proc.send_signal(signal.SIGCONT)
+        assert wait_until(lambda: len(applies(node, t_resume)) >= 2, 3.0)
+        # the ~10 ticks missed during the pause went out at once with their own stamps
+        assert node.rejected["stale"] >= 7
+        for e in applies(node):  # nothing older than the max age ever moved the mower
+            assert e.wall_time - e.sent_at <= node.config.max_age_s
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        proc.kill()
+        node.close()
+
+
+# ---------------------------------------------------------------------- bad input
+def mosquitto_pub(broker, user, topic, payload, password=None):
+    path = broker.dir / "payload.bin"
+    path.write_bytes(payload if isinstance(payload, bytes) else payload.encode())
+    return subprocess.run(
+        [find_mosquitto("mosquitto_pub"), "-h", broker.host, "-p", str(broker.port),
+         "-u", user, "-P", password or broker.passwords[user], "-V", "mqttv5",
+         "-t", topic, "-f", str(path)],
+        capture_output=True, text=True, timeout=10,
+    )  # fmt: skip
+
+
+def command(seq, v=0.1, omega=0.0, session="cli1", sent_at=None, **extra):
+    fields = {
+        "schema": 1,
+        "session": session,
+        "seq": seq,
+        "sent_at": time.time() if sent_at is None else sent_at,
+        "v": v,
+        "omega": omega,
+    }
+    fields.update(extra)  # fmt: skip
+    return json.dumps(fields)
+
+
+def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="bad", mode="lockstep",
+                                                                reality=IDEAL))  # fmt: skip
+    node.start()
+    topic = "mower/bad/cmd"
+    try:
+        cases = [
+            ("{not json", "malformed_json"),
+            (command(1)[:-1], "malformed_json"),
+            (b"\xff\xfe\x00garbage", "not_utf8"),
+            ('{"schema": 1, "session": "cli1", "seq": 1, "v": 0.1}', "missing_fields"),
+            (command(1, turbo=True), "unknown_fields"),
+            (command(1).replace('"v": 0.1', '"v": NaN'), "not_finite"),
+            (command(1).replace('"v": 0.1', '"v": Infinity'), "not_finite"),
+            (command(1).replace('"omega": 0.0', '"omega": 1e999'), "not_finite"),
+            (command(1, v="fast"), "bad_type"),
+            ("[0.1, 0.0]", "not_object"),
+            (command(1, schema=2), "bad_schema_version"),
+            (command(1, session="x" * 2000), "too_large"),  # below the broker's limit
+            (command(1, sent_at=time.time() - 10), "stale"),
+            (command(1, sent_at=time.time() + 10), "from_future"),
+        ]
+        for payload, reason in cases:
+            before = node.rejected[reason]
+            assert mosquitto_pub(broker, "controller", topic, payload).returncode == 0
+            assert wait_until(lambda r=reason, b=before: node.rejected[r] == b + 1), reason
+        assert node.accepted == 0 and node.drive.pose == (0.0, 0.0, 0.0)
+        assert len(node.drive.trajectory) == 1  # not one simulation step
+
+        # a valid command moves one step; the same sequence number again does nothing
+        assert mosquitto_pub(broker, "controller", topic, command(5)).returncode == 0
+        assert wait_until(lambda: node.accepted == 1)
+        assert mosquitto_pub(broker, "controller", topic, command(5)).returncode == 0
+        assert wait_until(lambda: node.rejected["replayed"] == 1)
+        assert len(node.drive.trajectory) == 2
+
+        # out of range: clamped to the limits, counted as clamped
+        pose = node.drive.pose
+        assert mosquitto_pub(broker, "controller", topic, command(6, 50.0, -9.0)).returncode == 0
+        assert wait_until(lambda: node.clamped == 1)
+        moved = math.dist(pose[:2], node.drive.pose[:2])
+        assert moved <= V_MAX * DT + 1e-12 and moved > 0.9 * V_MAX * DT
+        assert abs(node.drive.pose[2] - pose[2]) <= OMEGA_MAX * DT + 1e-12
+        assert node.events[-1].v == V_MAX and node.events[-1].omega == -OMEGA_MAX
+
+        # the broker refuses: a user without the right, a topic the ACL denies, a bad
+        # password; none reaches the mower, each is in the broker's log
+        steps = len(node.drive.trajectory)
+        assert mosquitto_pub(broker, "observer", topic, command(7)).returncode == 0
+        assert mosquitto_pub(broker, "controller", "mower/bad/state", "{}").returncode == 0
+        assert mosquitto_pub(broker, "mower", topic, command(8)).returncode == 0
+        refused = mosquitto_pub(broker, "controller", topic, command(9), password="wrong")
+        assert refused.returncode != 0 and "not authori" in refused.stderr.lower()
+        huge = mosquitto_pub(broker, "controller", topic, command(10, session="x" * 20000))
+        assert wait_until(lambda: {("observer", topic), ("controller", "mower/bad/state"),
+                                   ("mower", topic)} <= {(u, t) for u, _, t in
+                                                         broker.denied_publishes()})  # fmt: skip
+        assert broker.denied_counts()["not_authorised"] >= 1
+        time.sleep(0.2)  # the 20 kB one is above the broker's packet limit: dropped there
+        assert huge.returncode in (0, 1) and node.rejected["too_large"] == 1
+        assert len(node.drive.trajectory) == steps and node.accepted == 2
+
+        # estop: garbage on the estop topic still stops (when in doubt, stop); it latches
+        assert mosquitto_pub(broker, "controller", "mower/bad/estop", "stop!").returncode == 0
+        assert wait_until(lambda: node.estop and node.rejected["malformed_json"] == 3)
+        assert mosquitto_pub(broker, "controller", topic, command(11)).returncode == 0
+        assert wait_until(lambda: node.rejected["estop_latched"] == 1)
+        release = json.dumps({"schema": 1, "action": "release", "sent_at": time.time()})
+        assert mosquitto_pub(broker, "controller", "mower/bad/estop", release).returncode == 0
+        assert wait_until(lambda: not node.estop) and node.stopped
+        assert mosquitto_pub(broker, "controller", topic, command(12)).returncode == 0
+        assert wait_until(lambda: node.accepted == 3 and not node.stopped)
+
+        # every rejection was logged with its reason, and rides in the state's counts
+        assert sum(node.rejected.values()) == len(cases) + 3
+        assert all(e.reason for e in node.events if e.kind == "reject")
+    finally:
+        node.close()
+
+
+def test_rejections_are_logged_with_their_reason(broker, caplog):
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="logs", mode="lockstep"))
+    with node, caplog.at_level("WARNING", logger="mowerlib.mqtt.node"):
+        assert mosquitto_pub(broker, "controller", "mower/logs/cmd", "{oops").returncode == 0
+        assert wait_until(lambda: node.rejected["malformed_json"] == 1)
+    assert any("rejected" in r.message and "malformed_json" in r.message for r in caplog.records)
+
+
+class FlakyDrive(SimulatedDrive):
+    """A real simulated drive whose first command raises, as a motor driver can."""
+
+    def __init__(self):
+        super().__init__(make_simulated_mower((0, 0, 0), IDEAL, 0), lockstep=True)
+        self.fail_next = True
+
+    def set_velocity(self, v, omega):
+        if self.fail_next:
+            self.fail_next = False
+            raise OSError("motor controller did not answer")
+        super().set_velocity(v, omega)
+
+
+def test_an_exception_in_a_callback_does_not_end_the_network_thread(broker):
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="flaky", mode="lockstep"),
+                     drive=FlakyDrive())  # fmt: skip
+    with node, ControllerClient(broker.endpoint("controller"), "flaky") as ctl:
+        ctl.send(0.1, 0.0)
+        assert wait_until(lambda: node.callback_errors)
+        assert isinstance(node.callback_errors[0], OSError) and node.stop_reason == "drive_error"
+        ctl.send(0.1, 0.0)  # the same paho thread still serves the next message
+        assert wait_until(lambda: len(node.drive.trajectory) == 2)
+        assert node.drive.pose[1] == pytest.approx(0.02)
+
+
+def test_clean_close_sends_zero_then_offline(broker):
+    observer = Observer(broker, "mower/clean/status/#")
+    node = realtime_node(broker, "clean")
+    try:
+        ctl = ControllerClient(broker.endpoint("controller"), "clean").connect()
+        stop = threading.Event()
+        ticks = ctl.run(lambda tick: (0.2, 0.3), stop, max_ticks=3)
+        assert ticks == 3 and wait_until(lambda: len(applies(node)) == 3)
+        ctl.close()
+        assert wait_until(lambda: node.stopped)
+        last = applies(node)[-1]
+        assert (last.v, last.omega, last.seq) == (0.0, 0.0, 4)
+        assert stops(node)[-1].reason == "controller_offline"
+        assert wait_until(lambda: observer.status("mower/clean/status/controller") == "offline")
+        assert observer.status("mower/clean/status/mower") == "online"
+        node.close()
+        assert wait_until(lambda: observer.status("mower/clean/status/mower") == "offline")
+    finally:
+        node.close()
+        observer.close()
+
+
+def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["mower"]}
+    run = subprocess.Popen(
+        [sys.executable, "-m", "mowerlib.mqtt.node", "--broker", broker.address, "--id", "cli",
+         "--mode", "lockstep", "--reality", "ideal", "--duration", "3"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        with ControllerClient(broker.endpoint("controller"), "cli") as ctl:
+            assert wait_until(lambda: ctl.mower_status is not None
+                              and ctl.mower_status.status == "online", 5)  # fmt: skip
+            ctl.send(0.1, 0.0)
+            state = ctl.states.get(timeout=3)
+            assert state.mode == "lockstep" and state.pose[1] == pytest.approx(0.02)
+        out, _ = run.communicate(timeout=10)
+    finally:
+        run.kill()
+    assert run.returncode == 0 and "accepted 2" in out, out  # the command and the close's zero

@@ -93,11 +93,11 @@ def controller_process(broker, mower_id, tmp_path, v=0.1, omega=0.0):
 
 
 def applies(node, after=-math.inf):
-    return [e for e in list(node.events) if e.kind == "apply" and e.wall_time > after]
+    return node.history("apply", after)
 
 
 def stops(node, after=-math.inf):
-    return [e for e in list(node.events) if e.kind == "stop" and e.wall_time > after]
+    return node.history("stop", after)
 
 
 def realtime_node(broker, mower_id):
@@ -309,7 +309,7 @@ def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
         moved = math.dist(pose[:2], node.drive.pose[:2])
         assert moved <= V_MAX * DT + 1e-12 and moved > 0.9 * V_MAX * DT
         assert abs(node.drive.pose[2] - pose[2]) <= OMEGA_MAX * DT + 1e-12
-        assert node.events[-1].v == V_MAX and node.events[-1].omega == -OMEGA_MAX
+        assert (applies(node)[-1].v, applies(node)[-1].omega) == (V_MAX, -OMEGA_MAX)
 
         # the broker refuses: a user without the right, a topic the ACL denies, a bad
         # password; none reaches the mower, each is in the broker's log
@@ -341,7 +341,7 @@ def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
 
         # every rejection was logged with its reason, and rides in the state's counts
         assert sum(node.rejected.values()) == len(cases) + 3
-        assert all(e.reason for e in node.events if e.kind == "reject")
+        assert all(e.reason for e in node.history("reject"))
     finally:
         node.close()
 
@@ -420,3 +420,33 @@ def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
     finally:
         run.kill()
     assert run.returncode == 0 and "accepted 2" in out, out  # the command and the close's zero
+
+
+def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
+    import cv2
+
+    from mowerlib.control import RenderedCamera
+
+    camera = RenderedCamera("sim", GeometryConfig(), seed=0)
+    video = tmp_path / "approach.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 5, (320, 180))
+    for y in np.linspace(0.0, 1.1, 23):  # the mower drives straight up to the station
+        writer.write(camera.capture((0.0, y, 0.0))[..., ::-1])
+    writer.release()
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="dock", mode="lockstep",
+                                                                reality=IDEAL))  # fmt: skip
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    with node:
+        run = subprocess.run(
+            [sys.executable, "-m", "mowerlib.mqtt.dock", "--camera", str(video), "--broker",
+             broker.address, "--id", "dock", "--detector", "color", "--agent", "p-controller",
+             "--rate", "20"],
+            env=env, capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert run.returncode == 0, run.stdout + run.stderr
+        assert "(observed_y)" in run.stdout
+        assert wait_until(lambda: node.stopped and node.stop_reason == "controller_offline")
+    moving = [e for e in applies(node) if e.v > 0]
+    assert 15 <= len(moving) <= 22 and node.rejected == {}
+    last = applies(node)[-1]
+    assert (last.v, last.omega) == (0.0, 0.0)  # the zero command before the clean exit

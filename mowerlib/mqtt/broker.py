@@ -124,6 +124,9 @@ class MosquittoBroker:
             f"acl_file {acl}",
             f"max_packet_size {self.max_packet_bytes}",
             "persistence false",
+            # Nagle + delayed ACKs hold back a small message for up to 40 ms when another is
+            # unacknowledged: off, as a control link wants
+            "set_tcp_nodelay true",
             "log_dest stderr",
             "log_timestamp true",
             "connection_messages true",

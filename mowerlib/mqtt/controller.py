@@ -208,6 +208,7 @@ def main_constant(argv: list[str] | None = None) -> int:
     parser.add_argument("--v", type=float, default=0.1)
     parser.add_argument("--omega", type=float, default=0.0)
     parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--rate", type=float, default=1.0 / PERIOD_S, help="commands per s")
     parser.add_argument(
         "--tick-log",
         default=None,
@@ -222,7 +223,8 @@ def main_constant(argv: list[str] | None = None) -> int:
         signal.signal(sig, lambda *_: stop.set())
     if args.duration is not None:
         threading.Timer(args.duration, stop.set).start()
-    controller = ControllerClient(endpoint, args.id).connect(wait_s=10.0)
+    controller = ControllerClient(endpoint, args.id, period_s=1.0 / args.rate)
+    controller.connect(wait_s=10.0)
     controller.record_ticks = args.tick_log is not None
 
     print(f"controller session {controller.session} sending ({args.v}, {args.omega})",

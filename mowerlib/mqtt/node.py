@@ -389,6 +389,12 @@ class MowerNode:
             self.client.publish(self.topics.state, schema.encode(state), qos=0)
 
     # ------------------------------------------------------------------ inspection
+    def history(self, kind: str | None = None, after: float = -math.inf) -> list[NodeEvent]:
+        """A copy of the recorded events (of one `kind`, later than wall time `after`)."""
+        with self.lock:
+            events = list(self.events)
+        return [e for e in events if (kind is None or e.kind == kind) and e.wall_time > after]
+
     def counts(self) -> dict:
         with self.lock:
             return {"accepted": self.accepted, "clamped": self.clamped,

@@ -3,9 +3,11 @@ and the drift-free 5 Hz schedule."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -102,7 +104,15 @@ def new_client(endpoint: MqttEndpoint, client_id: str, will: tuple[str, bytes] |
     if will is not None:
         client.will_set(will[0], will[1], qos=1, retain=True)
     client.reconnect_delay_set(min_delay=RECONNECT_MIN_S, max_delay=RECONNECT_MAX_S)
+    client.on_socket_open = guarded(_no_delay, "mqtt")
     return client
+
+
+def _no_delay(client, userdata, sock) -> None:
+    """TCP_NODELAY on the client's socket (paho leaves Nagle on): without it a command
+    can wait up to 40 ms for the broker's delayed ACK of the previous one."""
+    with contextlib.suppress(OSError, AttributeError):
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
 
 def connect(client, endpoint: MqttEndpoint) -> None:

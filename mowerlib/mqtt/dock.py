@@ -1,0 +1,134 @@
+"""`mowerlib dock`: the control loop on a real camera, sending commands to a mower over MQTT.
+
+What a user with a mower and a webcam runs: frames from `VideoCamera` (a webcam index or a
+video file) → the detector → the `ControlLoop` with the trained agent → (v, ω) at 5 Hz on
+a drift-free schedule → `mower/<id>/cmd`. When the loop stops (the observed Y reached the
+line, the markers were lost, the step limit) or the camera ends, the controller sends a
+zero-velocity command, marks itself `offline` and exits; if it dies instead, its Last Will
+says `offline` and the mower's watchdog stops the mower within 0.5 s.
+
+Two stand-ins make the command testable without trained weights: `--detector color` reads
+sim-style frames by colour (`ColorMarkerReader`), and `--agent p-controller` is the
+classical visual-servo baseline (`PController`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+
+from mowerlib.mqtt.controller import ControllerClient
+from mowerlib.mqtt.transport import MqttEndpoint, Tick, parse_broker, read_password
+
+__all__ = ["add_dock_arguments", "main_dock", "COLOR_READER", "P_CONTROLLER"]
+
+log = logging.getLogger(__name__)
+COLOR_READER = "color"
+P_CONTROLLER = "p-controller"
+
+
+def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of `mowerlib dock`."""
+    parser.add_argument("--camera", required=True, help="webcam index (0, 1, ...) or a video file")
+    parser.add_argument("--broker", required=True, help="HOST:PORT of the MQTT broker")
+    parser.add_argument("--id", default="mower1", help="mower id: topics mower/<id>/...")
+    parser.add_argument("--detector", required=True,
+                        help=f"detector checkpoint (.pt), or '{COLOR_READER}' for sim-style "
+                             "frames")  # fmt: skip
+    parser.add_argument(
+        "--agent",
+        required=True,
+        help=f"agent checkpoint (.pt), or '{P_CONTROLLER}' for the baseline",
+    )
+    parser.add_argument("--user", default="controller", help="MQTT user name")
+    parser.add_argument("--password", default=None, help="MQTT password (visible in ps; "
+                        "prefer --password-file or $MOWERLIB_MQTT_PASSWORD)")  # fmt: skip
+    parser.add_argument("--password-file", default=None)
+    parser.add_argument("--rate", type=float, default=5.0, help="commands per second (5 Hz)")
+    parser.add_argument("--max-steps", type=int, default=300, help="frames before giving up")
+    parser.add_argument("--stop-rule", choices=("predictive", "paper"), default="predictive")
+    parser.add_argument("--log-level", default="INFO")
+
+
+def _build_loop(args: argparse.Namespace):
+    from mowerlib.control import ControlConfig, ControlLoop
+    from mowerlib.geometry import GeometryConfig
+    from mowerlib.sim import DockingConfig
+
+    if args.detector == COLOR_READER:
+        from mowerlib.sim import ColorMarkerReader
+
+        reader, size = ColorMarkerReader(), (320, 180)
+    else:
+        from mowerlib.detect.infer import MarkerDetector
+
+        reader = MarkerDetector.load(args.detector)
+        size = (reader.config.image_width, reader.config.image_height)
+    if args.agent == P_CONTROLLER:
+        from mowerlib.baselines import PController
+
+        actions = DockingConfig().action_array
+        policy = PController(actions)
+        geometry = GeometryConfig()
+    else:
+        from mowerlib.agent import Policy
+
+        policy = Policy.load(args.agent)
+        actions = policy.action_table
+        geometry = policy.docking_config.geometry
+    config = ControlConfig(max_steps=args.max_steps, stop_rule=args.stop_rule,
+                           dt_s=1.0 / args.rate)  # fmt: skip
+    return ControlLoop(policy, actions, geometry, reader=reader, config=config), size
+
+
+def main_dock(args: argparse.Namespace) -> int:
+    """Run the dock; 0 when the loop stopped at the line, 1 otherwise."""
+    from mowerlib.control import VideoCamera
+
+    logging.basicConfig(level=args.log_level.upper(),
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")  # fmt: skip
+    if not args.rate > 0:
+        raise ValueError(f"--rate must be > 0 Hz, got {args.rate}")
+    loop, size = _build_loop(args)
+    camera = VideoCamera(args.camera, size=size)
+    host, port = parse_broker(args.broker)
+    endpoint = MqttEndpoint(host, port, args.user, read_password(args.password, args.password_file))
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    ended = {"reason": "interrupted"}
+
+    def next_command(tick: Tick):
+        frame = camera.capture()
+        if frame is None:
+            ended["reason"] = "camera_ended"
+            return None
+        decision = loop.step(frame=frame)
+        log.debug("tick %d (late %.1f ms): readings %s → v=%.2f ω=%.2f %s", tick.index,
+                  tick.late_s * 1e3, decision.readings.round(3), decision.v, decision.omega,
+                  decision.reason)  # fmt: skip
+        if decision.stop:
+            ended["reason"] = decision.reason
+            return None
+        return decision.v, decision.omega
+
+    controller = ControllerClient(endpoint, args.id, period_s=1.0 / args.rate)
+    try:
+        controller.connect(wait_s=10.0)
+        controller.run(next_command, stop)
+    finally:
+        controller.close()  # zero velocity, then offline
+        camera.close()
+    print(f"dock: stopped after {loop.steps} frames ({ended['reason']}); sent "
+          f"{controller.sent} commands, dropped {controller.dropped}; missed detections "
+          f"{loop.missed_total}")  # fmt: skip
+    return 0 if ended["reason"] == "observed_y" else 1
+
+
+if __name__ == "__main__":  # python -m mowerlib.mqtt.dock ... (before the CLI wires it)
+    _parser = argparse.ArgumentParser(prog="mowerlib dock", description=__doc__.split("\n")[0])
+    add_dock_arguments(_parser)
+    raise SystemExit(main_dock(_parser.parse_args()))

@@ -170,6 +170,7 @@ def test_kill_9_controller_stops_mower_and_status_reads_offline(broker, tmp_path
     try:
         assert wait_until(lambda: len(applies(node)) >= 3, 10), "controller never drove"
         assert not node.stopped and node.drive.command == (0.1, 0.0)
+        assert wait_until(lambda: node.drive.pose[1] >= 0.02)  # realtime physics at 5 Hz
         assert observer.status("mower/k9/status/controller") == "online"
         t_kill = time.time()
         proc.send_signal(signal.SIGKILL)
@@ -406,7 +407,7 @@ def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
     env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["mower"]}
     run = subprocess.Popen(
         [sys.executable, "-m", "mowerlib.mqtt.node", "--broker", broker.address, "--id", "cli",
-         "--mode", "lockstep", "--reality", "ideal", "--duration", "3"],
+         "--mode", "lockstep", "--reality", "ideal"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
@@ -416,16 +417,17 @@ def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
             ctl.send(0.1, 0.0)
             state = ctl.states.get(timeout=3)
             assert state.mode == "lockstep" and state.pose[1] == pytest.approx(0.02)
-        out, _ = run.communicate(timeout=10)
+            assert ctl.states.get(timeout=3).stop_reason == "watchdog"  # 0.5 s, no command
+            run.send_signal(signal.SIGTERM)  # a clean exit: stopped, offline, counts printed
+            out, _ = run.communicate(timeout=10)
+            assert wait_until(lambda: ctl.mower_status.status == "offline")
     finally:
         run.kill()
-    assert run.returncode == 0 and "accepted 2" in out, out  # the command and the close's zero
+    assert run.returncode == 0 and "accepted 1, clamped 0, rejected {}" in out, out
 
 
-def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
+def approach_video(tmp_path):
     import cv2
-
-    from mowerlib.control import RenderedCamera
 
     camera = RenderedCamera("sim", GeometryConfig(), seed=0)
     video = tmp_path / "approach.avi"
@@ -433,16 +435,25 @@ def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
     for y in np.linspace(0.0, 1.1, 23):  # the mower drives straight up to the station
         writer.write(camera.capture((0.0, y, 0.0))[..., ::-1])
     writer.release()
+    return video
+
+
+def run_dock(broker, mower_id, video, agent):
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    return subprocess.run(
+        [sys.executable, "-m", "mowerlib.mqtt.dock", "--camera", str(video), "--broker",
+         broker.address, "--id", mower_id, "--detector", "color", "--agent", agent,
+         "--rate", "20"],
+        env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+
+
+def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
+    video = approach_video(tmp_path)
     node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="dock", mode="lockstep",
                                                                 reality=IDEAL))  # fmt: skip
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
     with node:
-        run = subprocess.run(
-            [sys.executable, "-m", "mowerlib.mqtt.dock", "--camera", str(video), "--broker",
-             broker.address, "--id", "dock", "--detector", "color", "--agent", "p-controller",
-             "--rate", "20"],
-            env=env, capture_output=True, text=True, timeout=60,
-        )  # fmt: skip
+        run = run_dock(broker, "dock", video, "p-controller")
         assert run.returncode == 0, run.stdout + run.stderr
         assert "(observed_y)" in run.stdout
         assert wait_until(lambda: node.stopped and node.stop_reason == "controller_offline")
@@ -450,3 +461,47 @@ def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
     assert 15 <= len(moving) <= 22 and node.rejected == {}
     last = applies(node)[-1]
     assert (last.v, last.omega) == (0.0, 0.0)  # the zero command before the clean exit
+
+
+def test_dock_loads_an_agent_checkpoint(broker, tmp_path):
+    from mowerlib.agent import Policy, QNetwork
+
+    docking = DockingConfig()
+    network = QNetwork(docking.action_array, np.zeros(12), np.ones(12))  # untrained
+    checkpoint = Policy(network, docking).save(tmp_path / "agent.pt")
+    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="agent", mode="lockstep",
+                                                                reality=IDEAL))  # fmt: skip
+    with node:
+        run = run_dock(broker, "agent", approach_video(tmp_path), str(checkpoint))
+        assert "dock: stopped after" in run.stdout, run.stdout + run.stderr
+        assert wait_until(lambda: node.stopped and node.stop_reason == "controller_offline")
+    commands = applies(node)
+    assert len(commands) >= 2 and (commands[-1].v, commands[-1].omega) == (0.0, 0.0)
+    table = {tuple(a) for a in docking.action_array}
+    assert all((e.v, e.omega) in table for e in commands[:-1])  # the agent's own actions
+
+
+def test_rig_against_an_external_broker_and_a_node_in_another_process(broker):
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["mower"]}
+    node = subprocess.Popen(
+        [sys.executable, "-m", "mowerlib.mqtt.node", "--broker", broker.address, "--id", "far",
+         "--mode", "lockstep", "--watchdog", "2", "--max-age", "1"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    reality = load_reality("default")
+    pose, seed = (-0.1, 0.1, math.radians(-20)), 42
+    try:
+        rig = LockstepRig.for_broker(broker.address, broker.passwords["controller"],
+                                     mower_id="far")  # fmt: skip
+        with rig:
+            status = lambda: rig.controller.mower_status  # noqa: E731
+            assert wait_until(lambda: status() is not None and status().status == "online", 10)
+            far = rig.run(ControlLoop(PController(ACTIONS), ACTIONS), pose, reality, seed,
+                          truth=TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
+    finally:
+        node.terminate()
+        node.wait(10)
+    near = run_closed_loop(ControlLoop(PController(ACTIONS), ACTIONS),
+                           make_simulated_mower(pose, reality, seed),
+                           truth=TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
+    assert far.final_pose == near.final_pose and far.trajectory == near.trajectory

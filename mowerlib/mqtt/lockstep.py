@@ -31,7 +31,7 @@ from mowerlib.mqtt.broker import MosquittoBroker
 from mowerlib.mqtt.controller import ControllerClient
 from mowerlib.mqtt.node import MowerNode, MowerNodeConfig
 from mowerlib.mqtt.schema import State
-from mowerlib.mqtt.transport import MqttEndpoint
+from mowerlib.mqtt.transport import MqttEndpoint, parse_broker
 from mowerlib.reality import RealityConfig
 
 __all__ = ["LockstepRig", "run_closed_loop_mqtt", "LockstepError"]
@@ -87,6 +87,24 @@ class LockstepRig:
         self.node: MowerNode | None = None
         self.controller: ControllerClient | None = None
         self.trial = 0
+
+    @classmethod
+    def for_broker(cls, address: str | None, controller_password: str | None = None,
+                   mower_password: str | None = None, **options) -> LockstepRig:  # fmt: skip
+        """What `evaluate --transport mqtt [--broker HOST:PORT]` needs: no address → a
+        private Mosquitto and node; an address → that broker as user `controller`, with
+        this process's node (user `mower`) when `mower_password` is given, else an
+        external `mowerlib mower --mode lockstep` node."""
+        if address is None:
+            return cls(**options)
+        host, port = parse_broker(address)
+        if controller_password is None:
+            raise ValueError("an external broker needs the controller's password")
+        mower = None if mower_password is None else MqttEndpoint(host, port, "mower",
+                                                                 mower_password)  # fmt: skip
+        return cls(controller_endpoint=MqttEndpoint(host, port, "controller",
+                                                    controller_password),
+                   mower_endpoint=mower, start_node=mower is not None, **options)  # fmt: skip
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> LockstepRig:

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import queue
@@ -93,12 +94,14 @@ class ControllerClient:
         """Zero velocity, `offline`, disconnect."""
         if self.client is None:
             return
-        if self.connected.is_set():
-            info = self.send(0.0, 0.0)
-            if info is not None:
-                info.wait_for_publish(1.0)
-            self.client.publish(self.topics.status_controller, self._status("offline"), qos=1,
-                                retain=True).wait_for_publish(1.0)  # fmt: skip
+        # the broker may go away meanwhile: paho then raises from wait_for_publish
+        with contextlib.suppress(RuntimeError, ValueError):
+            if self.connected.is_set():
+                info = self.send(0.0, 0.0)
+                if info is not None:
+                    info.wait_for_publish(1.0)
+                self.client.publish(self.topics.status_controller, self._status("offline"),
+                                    qos=1, retain=True).wait_for_publish(1.0)  # fmt: skip
         self.client.disconnect()
         self.client.loop_stop()
         self.client = None

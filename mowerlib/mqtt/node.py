@@ -24,6 +24,7 @@ at 5 Hz on a drift-free timer, a state per physics step.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import secrets
@@ -169,10 +170,11 @@ class MowerNode:
         for thread in self._threads:
             thread.join(2.0)
         if self.client is not None:
-            if self.connected.is_set():
-                info = self.client.publish(self.topics.status_mower, self._status("offline"),
-                                           qos=1, retain=True)  # fmt: skip
-                info.wait_for_publish(1.0)
+            with contextlib.suppress(RuntimeError, ValueError):  # the broker may be gone
+                if self.connected.is_set():
+                    info = self.client.publish(self.topics.status_mower, self._status("offline"),
+                                               qos=1, retain=True)  # fmt: skip
+                    info.wait_for_publish(1.0)
             self.client.disconnect()
             self.client.loop_stop()
             self.client = None

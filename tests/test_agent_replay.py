@@ -5,8 +5,8 @@ import pytest
 
 from mowerlib.agent.curriculum import store_transitions
 from mowerlib.agent.perturb import PerturbationConfig, ReadingPerturbation
-from mowerlib.agent.replay import ReplayBuffer
-from mowerlib.geometry import Geometry
+from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
+from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
 STRAIGHT_FAST = 17  # (0.2 m/s, 0 rad/s) in the default table
@@ -121,6 +121,28 @@ def test_relabelling_yields_the_new_phases_rewards(old, new):
     assert (buf.end_kind == EndKind.DOCKED).sum() > 10
 
 
+def test_perturbed_transitions_store_noisy_obs_but_the_true_next_reading():
+    venv = MowerDockingVectorEnv(num_envs=8, max_episode_steps=5)
+    obs, _ = venv.reset(seed=0)
+    perturb = ReadingPerturbation(PerturbationConfig(noise_std=0.02), 8, seed=0)
+    agent_obs = perturb.reset(obs)
+    buf = ReplayBuffer(100, seed=0)
+    for _ in range(5):
+        actions = np.full(8, STRAIGHT_FAST)
+        next_obs, reward, term, trunc, info = venv.step(actions)
+        seen = store_transitions(
+            buf, agent_obs, actions, next_obs, reward, term, trunc, info, perturb
+        )
+        true_next = np.where((term | trunc)[:, None], info.get("final_obs", next_obs), next_obs)
+        agent_obs = perturb.reset(next_obs, term | trunc) if (term | trunc).any() else seen
+    n = len(buf)
+    assert n == 40
+    np.testing.assert_allclose(buf.next_reading[32:40], true_next[:, -4:], atol=1e-6)
+    noise = buf.next_obs[:n, -4:] - buf.next_reading[:n]
+    assert 0.015 < noise.std() < 0.025  # the agent saw noisy readings
+    np.testing.assert_allclose(buf.reward[32:40], reward, rtol=1e-6)  # the env's reward
+
+
 def test_perturbed_readings_add_noise_and_hold_dropped_markers():
     cfg = PerturbationConfig(noise_std=0.01, drop_probability=0.3)
     p = ReadingPerturbation(cfg, num_envs=2000, seed=0)
@@ -135,3 +157,54 @@ def test_perturbed_readings_add_noise_and_hold_dropped_markers():
     np.testing.assert_array_equal(out[held, 9], first[held, 9])  # u and v held together
     assert np.abs(out[~held, 8] - 0.3).max() < 0.06
     np.testing.assert_array_equal(out[:, 4:8], first[:, 8:])  # history shifted
+
+
+def test_mirror_permutation_maps_each_action_to_v_minus_omega():
+    table = DockingConfig().action_array
+    perm = mirror_permutation(table, Geometry())
+    np.testing.assert_allclose(table[perm], table * [1.0, -1.0])
+    np.testing.assert_array_equal(perm[perm], np.arange(len(table)))
+    with pytest.raises(ValueError, match="no mirror image"):
+        mirror_permutation(np.array([[0.1, 0.0], [0.1, 0.3]]))
+    yawed = Geometry(GeometryConfig(camera_yaw_deg=3.0))
+    with pytest.raises(ValueError, match="not left–right symmetric"):
+        mirror_permutation(table, yawed)
+
+
+def test_mirrored_samples_are_real_transitions_of_the_mirrored_env():
+    """A mirrored transition equals what the env does from the mirrored pose with the
+    mirrored action, and keeps the reward."""
+    rng = np.random.default_rng(4)
+    n = 64
+    poses = np.column_stack(
+        [rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.8, n), rng.uniform(-30, 30, n)]
+    )
+    actions = rng.integers(0, 21, n)
+    perm = mirror_permutation(DockingConfig().action_array)
+
+    def one_step(p, a):
+        venv = MowerDockingVectorEnv(num_envs=n, curriculum_phase=4)
+        obs, _ = venv.reset(options={"pose": p})
+        next_obs, reward, term, trunc, info = venv.step(a)
+        return obs, next_obs, reward
+
+    obs, next_obs, reward = one_step(poses, actions)
+    m_obs, m_next, m_reward = one_step(poses * [-1, 1, -1], perm[actions])
+    buf = ReplayBuffer(n, seed=0)
+    buf.add(obs, actions, reward, next_obs, np.zeros(n), np.zeros(n, dtype=int))
+    batch = buf.sample(4000, mirror=perm)
+    # v readings are unchanged by the mirror: they identify each sampled row's transition
+    key = obs[:, 1] + 10 * obs[:, 3]
+    i = np.argmin(np.abs((batch.obs[:, 1] + 10 * batch.obs[:, 3])[:, None] - key[None]), axis=1)
+    flipped = batch.action != actions[i]  # no action in this draw is its own mirror ...
+    keep = perm[actions] != actions  # ... unless ω = 0: leave those rows out
+    flipped, rows = flipped[keep[i]], np.flatnonzero(keep[i])
+    assert 0.45 < flipped.mean() < 0.55
+    for row, f in zip(rows, flipped, strict=True):
+        src_obs, src_next = (m_obs, m_next) if f else (obs, next_obs)
+        np.testing.assert_allclose(batch.obs[row], src_obs[i[row]], atol=1e-6)
+        np.testing.assert_allclose(batch.next_obs[row], src_next[i[row]], atol=1e-6)
+        expected_action = perm[actions[i[row]]] if f else actions[i[row]]
+        assert batch.action[row] == expected_action
+        assert batch.reward[row] == pytest.approx(m_reward[i[row]], abs=1e-4)
+        assert m_reward[i[row]] == pytest.approx(reward[i[row]], abs=1e-4)

@@ -25,7 +25,7 @@ import torch
 from mowerlib.agent.dqn import DoubleDQN, DQNConfig, epsilon_at
 from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import PerturbationConfig, ReadingPerturbation
-from mowerlib.agent.replay import ReplayBuffer
+from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.geometry import Geometry
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
@@ -38,6 +38,7 @@ __all__ = [
     "read_episode_log",
     "store_transitions",
     "MovingAverage",
+    "GreedyValidation",
     "EPISODE_LOG_COLUMNS",
     "SUCCESS_X_M",
     "SUCCESS_THETA_DEG",
@@ -86,6 +87,17 @@ class CurriculumConfig:
     """the perturbation's levels when `perturb_readings`"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
+    mirror_augmentation: bool = True
+    """replace each sampled transition by its left–right mirror image with probability 1/2
+    (the task is symmetric; see `mirror_permutation`): twice the data, and no left/right bias"""
+    select_best_policy: bool = True
+    """keep the final phase's best greedy snapshot (by validation return) as the result,
+    rather than the weights of its last update: the greedy policy of a DQN jitters from one
+    update to the next, and this picks a good moment, as the paper's return threshold does"""
+    validation_starts: int = 256
+    """random start poses (fixed, seeded, from the training distribution) of the validation"""
+    validation_every: int = 100
+    """vector steps between two validations in the final phase"""
     seed: int = 0
     """seeds the env; the learner is seeded by `dqn.seed`"""
 
@@ -128,6 +140,7 @@ class CurriculumResult:
     wall_s: float
     env_steps: int
     updates: int
+    selected: dict | None = None  # the validation snapshot kept, if `select_best_policy`
 
     @property
     def env_steps_per_s(self) -> float:
@@ -147,6 +160,7 @@ class CurriculumResult:
             "updates_per_s": self.updates_per_s,
             "episodes": int(len(self.episodes["phase"])),
             "phases": [vars(p).copy() for p in self.phases],
+            "selected": self.selected,
         }
 
 
@@ -198,6 +212,33 @@ def read_episode_log(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return {name: np.asarray(data[name]) for name in EPISODE_LOG_COLUMNS}
 
 
+def approach_potential(docking: DockingConfig, gamma: float, speed_m_s: float | None = None):
+    """Φ(obs): the discounted return (v-tracking penalties only) of driving straight at full
+    speed from the observed distance, looked up by the newest v1 reading. Any Φ leaves the
+    optimal policy unchanged; this one is close to V, so the learner fits the small rest."""
+    geometry = Geometry(docking.geometry)
+    step = (speed_m_s or float(docking.action_array[:, 0].max())) * docking.dt_s  # m per step
+    target_y = float(geometry.target_pose[1])
+    ys = np.arange(target_y - 3.0, target_y, step / 4)  # start distances, 3 m of approach
+    tr = geometry.target_readings
+    w = docking.reward.tracking_weight
+    values = np.zeros(len(ys))
+    for i, y0 in enumerate(ys):
+        path = y0 + step * np.arange(1, int(np.ceil((target_y - y0) / step)) + 1)
+        path = path[path < target_y]  # the docking step itself is not penalized on axis
+        r = geometry.marker_centers(np.stack([0 * path, path, 0 * path], axis=1))
+        pen = w * (np.abs(r[:, 1] - tr[1]) + np.abs(r[:, 3] - tr[3]))
+        values[i] = -np.sum(gamma ** np.arange(len(pen)) * pen)
+    v1 = geometry.marker_centers(np.stack([0 * ys, ys, 0 * ys], axis=1))[:, 1]
+    order = np.argsort(v1)
+    v1, values = v1[order], values[order]
+
+    def potential(obs: np.ndarray) -> np.ndarray:
+        return np.interp(obs[:, -3], v1, values).astype(np.float32)  # newest v1
+
+    return potential
+
+
 class MovingAverage:
     """Mean of the last `window` values added (fewer until full), O(1) per value read."""
 
@@ -223,6 +264,52 @@ class MovingAverage:
             self.count += 1
             if slot == w - 1:  # once per wrap: recompute, against rounding drift
                 self._sum = float(self.values.sum())
+
+
+class GreedyValidation:
+    """Greedy episodes from fixed random starts, for picking the best snapshot of a phase.
+
+    The starts are drawn once (seeded) from the training start distribution — not the
+    paper90 grid, which stays a held-out test. Readings are perfect.
+    """
+
+    def __init__(self, docking: DockingConfig, n_starts: int, seed, max_episode_steps: int) -> None:
+        rng = np.random.default_rng(seed)
+        low, high = docking.start_low_high()
+        poses = rng.uniform(low, high, size=(n_starts, 3))  # (N, 3) m, m, rad
+        poses[:, 2] = np.degrees(poses[:, 2])  # the env's pose option takes degrees
+        self.poses = poses
+        self.max_episode_steps = max_episode_steps
+        self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking)
+        self.target_y = float(self.venv.geometry.target_pose[1])
+        self._workspace: dict = {}
+
+    def run(self, agent: DoubleDQN, phase: int) -> tuple[float, float]:
+        """(mean return under `phase`'s reward, success rate) of the greedy policy."""
+        venv = self.venv
+        obs, _ = venv.reset(options={"pose": self.poses, "phase": phase})
+        n = len(self.poses)
+        total = np.zeros(n)
+        success = np.zeros(n, dtype=bool)
+        running = np.ones(n, dtype=bool)
+        for _ in range(self.max_episode_steps):
+            obs, reward, terminated, truncated, info = venv.step(
+                agent.act(obs, 0.0, self._workspace)
+            )
+            total += np.where(running, reward, 0.0)
+            done = (terminated | truncated) & running
+            if done.any():
+                pose = info["final_pose"]
+                success |= (
+                    done
+                    & (info["end_kind"] == EndKind.DOCKED)
+                    & (np.abs(pose[:, 0]) < SUCCESS_X_M)
+                    & (np.abs(np.degrees(pose[:, 2])) < SUCCESS_THETA_DEG)
+                )
+                running &= ~done
+                if not running.any():
+                    break
+        return float(total.mean()), float(success.mean())
 
 
 def store_transitions(
@@ -305,9 +392,11 @@ def _train(
     target_v = (float(geometry.target_readings[1]), float(geometry.target_readings[3]))
     target_y = float(geometry.target_pose[1])
     obs_mean, obs_scale = observation_normalization(geometry)
-    agent = DoubleDQN(dqn_cfg, docking.action_array, obs_mean, obs_scale)
+    potential = approach_potential(docking, dqn_cfg.gamma) if dqn_cfg.potential_shaping else None
+    agent = DoubleDQN(dqn_cfg, docking.action_array, obs_mean, obs_scale, potential)
     obs_size = venv.single_observation_space.shape[0]
     buffer = ReplayBuffer(dqn_cfg.buffer_size, obs_size, seed=[dqn_cfg.seed, 2])
+    mirror = mirror_permutation(docking.action_array, geometry) if cfg.mirror_augmentation else None
     perturb = (
         ReadingPerturbation(cfg.perturbation, n, seed=[cfg.seed, 3])
         if cfg.perturb_readings
@@ -325,6 +414,13 @@ def _train(
         desc="curriculum",
     )
     random_rng = np.random.default_rng([cfg.seed, 4])
+    validation = (
+        GreedyValidation(docking, cfg.validation_starts, [cfg.seed, 5], cfg.max_episode_steps)
+        if cfg.select_best_policy
+        else None
+    )
+    best: dict | None = None
+    best_state: dict | None = None
     obs, _ = venv.reset(seed=cfg.seed)
     for phase in range(1, n_phases + 1):
         t_phase = time.perf_counter()
@@ -382,11 +478,33 @@ def _train(
                 if perturb is not None:
                     agent_next = perturb.reset(next_obs, done)
             agent_obs = agent_next if perturb is not None else next_obs
+            if phase == n_phases and dqn_cfg.final_learning_rate != dqn_cfg.learning_rate:
+                frac = min(1.0, phase_steps / budget)
+                agent.set_learning_rate(
+                    dqn_cfg.learning_rate
+                    + frac * (dqn_cfg.final_learning_rate - dqn_cfg.learning_rate)
+                )
             if len(buffer) >= dqn_cfg.learning_starts:
                 for _ in range(dqn_cfg.updates_per_step):
-                    agent.update(buffer.sample(dqn_cfg.batch_size))
+                    agent.update(buffer.sample(dqn_cfg.batch_size, mirror))
             if callback is not None and (phase_steps // n) % callback_every == 0:
                 callback(phase, env_steps, agent)
+            if (
+                validation is not None
+                and phase == n_phases
+                and len(buffer) >= dqn_cfg.learning_starts
+                and (phase_steps // n) % cfg.validation_every == 0
+            ):
+                mean_return, success = validation.run(agent, phase)
+                if best is None or mean_return > best["validation_return"]:
+                    best = {
+                        "phase": phase,
+                        "env_steps": env_steps,
+                        "updates": agent.n_updates,
+                        "validation_return": mean_return,
+                        "validation_success_rate": success,
+                    }
+                    best_state = {k: v.clone() for k, v in agent.online.state_dict().items()}
             if window.full:
                 moving_average = window.mean
                 if moving_average >= threshold:
@@ -427,6 +545,16 @@ def _train(
         if log_csv is not None:
             _write_episode_csv(Path(log_csv), episodes.columns())
     bar.close()
+    if best_state is not None:
+        agent.online.load_state_dict(best_state)
+        message = (
+            f"kept the greedy snapshot after {best['env_steps']:,} env steps (validation "
+            f"return {best['validation_return']:.1f}, success "
+            f"{best['validation_success_rate']:.1%} on {cfg.validation_starts} random starts)"
+        )
+        log.info(message)
+        if progress:
+            print(message)
     return CurriculumResult(
         agent=agent,
         config=cfg,
@@ -436,6 +564,7 @@ def _train(
         wall_s=time.perf_counter() - t_start,
         env_steps=env_steps,
         updates=agent.n_updates,
+        selected=best,
     )
 
 

@@ -30,6 +30,9 @@ class DQNConfig:
     """the discount factor γ"""
     learning_rate: float = 1e-3
     """Adam's learning rate"""
+    final_learning_rate: float = 1e-3
+    """the learning rate reached at the end of the final curriculum phase's budget, decayed
+    linearly from `learning_rate` over that phase (equal: no decay)"""
     batch_size: int = 512
     """transitions per update step"""
     tau: float = 0.005
@@ -40,6 +43,9 @@ class DQNConfig:
     """gradient-norm clipping of each update"""
     reward_scale: float = 0.01
     """rewards are multiplied by this inside the learner (see the module doc)"""
+    potential_shaping: bool = False
+    """learn with r + γΦ(s') − Φ(s), Φ the return of a straight full-speed approach from the
+    observed distance (policy-invariant, Ng et al. 1999; see `approach_potential`)"""
     buffer_size: int = 1_000_000
     """replay buffer capacity, transitions"""
     learning_starts: int = 20_000
@@ -101,8 +107,10 @@ class DoubleDQN:
         action_table: np.ndarray,
         obs_mean: np.ndarray,
         obs_scale: np.ndarray,
+        potential=None,
     ) -> None:
         self.config = config
+        self.potential = potential  # obs (B, 12) → Φ (B,) in env reward units, or None
         with torch.random.fork_rng(devices=[]):  # seeded init, global RNG state untouched
             torch.manual_seed(config.seed)
             self.online = QNetwork(action_table, obs_mean, obs_scale)
@@ -122,15 +130,21 @@ class DoubleDQN:
     def n_actions(self) -> int:
         return self.online.n_actions
 
-    def act(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
-        """ε-greedy actions for a batch of observations (N, 12) → (N,) int64."""
+    def act(self, obs: np.ndarray, epsilon: float, workspace: dict | None = None) -> np.ndarray:
+        """ε-greedy actions for a batch of observations (N, 12) → (N,) int64. Pass a
+        `workspace` dict of your own when acting on batches of another size."""
         obs_t = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
-        greedy = self.online.q_values_into(obs_t, self._act_ws).argmax(dim=1).numpy()  # (N,)
+        ws = self._act_ws if workspace is None else workspace
+        greedy = self.online.q_values_into(obs_t, ws).argmax(dim=1).numpy()  # (N,)
         if epsilon <= 0:
             return greedy.astype(np.int64)
         explore = self.rng.random(len(greedy)) < epsilon
         random_actions = self.rng.integers(0, self.n_actions, size=len(greedy))
         return np.where(explore, random_actions, greedy).astype(np.int64)
+
+    def set_learning_rate(self, learning_rate: float) -> None:
+        for group in self.optimizer.param_groups:
+            group["lr"] = learning_rate
 
     def update(self, batch: ReplayBatch) -> float:
         """One gradient step on the Huber loss to the Double DQN target, then the soft target
@@ -138,7 +152,11 @@ class DoubleDQN:
         cfg = self.config
         obs = torch.from_numpy(batch.obs)
         action = torch.from_numpy(batch.action)
-        reward = torch.from_numpy(batch.reward) * cfg.reward_scale
+        reward = batch.reward
+        if self.potential is not None:  # shaping: terminal states have Φ = 0
+            phi_next = (1.0 - batch.terminated) * self.potential(batch.next_obs)
+            reward = reward + cfg.gamma * phi_next - self.potential(batch.obs)
+        reward = torch.from_numpy(np.asarray(reward, dtype=np.float32)) * cfg.reward_scale
         next_obs = torch.from_numpy(batch.next_obs)
         terminated = torch.from_numpy(batch.terminated)
 

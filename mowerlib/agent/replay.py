@@ -19,9 +19,36 @@ import numpy as np
 
 from mowerlib.sim.reward import CurriculumPhase, RewardConfig, curriculum_reward
 
-__all__ = ["ReplayBuffer", "ReplayBatch"]
+__all__ = ["ReplayBuffer", "ReplayBatch", "mirror_permutation"]
 
 READING_SIZE = 4
+
+
+def mirror_permutation(action_table: np.ndarray, geometry=None) -> np.ndarray:
+    """Action index → the index of its mirror image (v, −ω), shape (A,).
+
+    The docking task is left–right symmetric when the camera sits on the station's axis: the
+    mirror pose (−X, Y, −θ) reads (−u1, v1, −u2, v2), and (v, −ω) drives it to the mirror of
+    where (v, ω) drives the original; the reward depends on |u| and v only. Raises ValueError
+    when the action table, or the `geometry` (checked numerically), is not symmetric.
+    """
+    table = np.asarray(action_table, dtype=float)
+    mirrored = table * np.array([1.0, -1.0])
+    dist = np.abs(mirrored[:, None, :] - table[None, :, :]).sum(axis=-1)  # (A, A)
+    perm = dist.argmin(axis=1)
+    if not np.all(dist[np.arange(len(table)), perm] < 1e-9):
+        raise ValueError("the action table has no mirror image (v, −ω) for every (v, ω)")
+    if geometry is not None:
+        rng = np.random.default_rng(0)
+        poses = rng.uniform([-0.3, -0.3, -0.6], [0.3, 1.0, 0.6], size=(256, 3))
+        a = geometry.marker_centers(poses) * np.array([-1.0, 1.0, -1.0, 1.0])
+        b = geometry.marker_centers(poses * np.array([-1.0, 1.0, -1.0]))
+        if not np.allclose(a, b, atol=1e-9):
+            raise ValueError(
+                "the camera geometry is not left–right symmetric (camera off the station's "
+                "axis, yawed or rolled): mirror augmentation does not apply"
+            )
+    return perm
 
 
 @dataclass
@@ -52,6 +79,9 @@ class ReplayBuffer:
         self.reward = self._data[:, 2 * obs_size]  # (C,) env units
         self.terminated = self._data[:, 2 * obs_size + 1]  # (C,) 1 = no bootstrap
         self._action = self._data[:, 2 * obs_size + 2]  # (C,) stored as float (exact)
+        # u1, u2 of every reading of obs and next_obs: the coordinates a mirror image negates
+        u = [c for c in range(obs_size) if c % READING_SIZE in (0, 2)]
+        self._u_columns = np.array(u + [obs_size + c for c in u])
         self.next_reading = np.zeros((self.capacity, READING_SIZE), dtype=np.float32)
         self.end_kind = np.zeros(self.capacity, dtype=np.int8)
         self._next = 0  # index of the next write
@@ -89,13 +119,23 @@ class ReplayBuffer:
         self._next = int((self._next + n) % self.capacity)
         self._size = min(self._size + n, self.capacity)
 
-    def sample(self, batch_size: int) -> ReplayBatch:
-        """`batch_size` transitions drawn uniformly with replacement (seeded)."""
+    def sample(self, batch_size: int, mirror: np.ndarray | None = None) -> ReplayBatch:
+        """`batch_size` transitions drawn uniformly with replacement (seeded).
+
+        `mirror`: the action permutation of the task's left–right mirror image (see
+        `mirror_permutation`); when given, each sampled transition is replaced by its mirror
+        image with probability 1/2 (every u negated, ω negated; the reward is unchanged).
+        """
         if self._size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = self.rng.integers(0, self._size, size=batch_size)  # (B,)
-        rows = self._data[idx]  # (B, 2·obs_size + 3)
+        rows = self._data[idx]  # (B, 2·obs_size + 3), a copy
         k = self.obs_size
+        if mirror is not None:
+            flip = self.rng.random(batch_size) < 0.5  # (B,)
+            rows[np.ix_(flip, self._u_columns)] *= -1.0
+            a = rows[flip, 2 * k + 2].astype(np.int64)
+            rows[flip, 2 * k + 2] = mirror[a]
         return ReplayBatch(
             obs=rows[:, :k],
             action=rows[:, 2 * k + 2].astype(np.int64),

@@ -1,0 +1,179 @@
+"""The curriculum trainer: phase ends, relabelling, logs, Fig. 4, `train` and its checkpoint."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from mowerlib.agent import (
+    CurriculumConfig,
+    DQNConfig,
+    PerturbationConfig,
+    Policy,
+    plot_training_curves,
+    read_episode_log,
+    train,
+    train_curriculum,
+)
+from mowerlib.agent.curriculum import EPISODE_LOG_COLUMNS, MovingAverage
+from mowerlib.sim import EndKind
+
+torch.set_num_threads(1)
+
+TINY_DQN = DQNConfig(
+    batch_size=32, buffer_size=5_000, learning_starts=200, epsilon_decay_steps=2_000, seed=1
+)
+
+
+def tiny(**overrides) -> CurriculumConfig:
+    base = dict(
+        num_envs=16,
+        phase_thresholds=(1e9,) * 4,
+        phase_max_env_steps=(1_600,) * 4,
+        return_window=10,
+        validation_starts=16,
+        validation_every=20,
+        dqn=TINY_DQN,
+    )
+    base.update(overrides)
+    return CurriculumConfig(**base)
+
+
+def test_moving_average_over_a_window():
+    avg = MovingAverage(3)
+    avg.add(np.array([1.0, 2.0]))
+    assert not avg.full and avg.mean == pytest.approx(1.5)
+    avg.add(np.array([3.0, 10.0]))  # window now (2, 3, 10)
+    assert avg.full and avg.mean == pytest.approx(5.0)
+    for v in range(100):
+        avg.add(np.array([float(v)]))
+    assert avg.mean == pytest.approx(98.0)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("agent")
+    result = train(out / "agent.pt", tiny(), progress=False)
+    return out, result
+
+
+def test_smoke_training_runs_every_phase_to_its_budget_and_says_so(trained):
+    _, result = trained
+    phases = result.curriculum.phases
+    assert [p.phase for p in phases] == [1, 2, 3, 4]
+    for p in phases:
+        assert p.env_steps == 1_600 and not p.reached_threshold
+        assert "step budget of 1,600 env steps exhausted" in p.message and "BELOW" in p.message
+    assert result.curriculum.env_steps == 6_400
+    # updates start after learning_starts transitions, one per vector step
+    assert result.curriculum.updates == (6_400 - 200) // 16 + 1
+    assert result.curriculum.selected is not None and result.curriculum.selected["phase"] == 4
+
+
+def test_episode_log_has_every_column_and_consistent_rows(trained):
+    out, result = trained
+    log = read_episode_log(result.episode_log)
+    assert result.episode_log == out / "agent.pt.episodes.csv"
+    assert set(log) == set(EPISODE_LOG_COLUMNS)
+    n = len(log["phase"])
+    assert n > 40 and set(np.unique(log["phase"]).astype(int)) == {1, 2, 3, 4}
+    assert np.all(np.diff(log["global_step"]) >= 0) and np.all(np.diff(log["phase"]) >= 0)
+    np.testing.assert_allclose(log["episode_return"], result.curriculum.episodes["episode_return"],
+                               atol=1e-3)  # fmt: skip
+    docked = log["end_kind"] == EndKind.DOCKED
+    assert np.all(log["y_error_cm"][docked] >= 0)  # a dock is Y ≥ 1 m
+    ok = docked & (np.abs(log["x_error_cm"]) < 4) & (np.abs(log["theta_error_deg"]) < 7)
+    np.testing.assert_array_equal(log["success"].astype(bool), ok)
+    assert np.all(log["episode_length"] >= 1)
+
+
+def test_checkpoint_loads_and_acts_like_the_trained_network(trained):
+    out, result = trained
+    policy = Policy.load(out / "agent.pt")
+    obs = np.random.default_rng(0).uniform(-0.6, 0.6, size=(300, 12)).astype(np.float32)
+    agent = result.curriculum.agent
+    np.testing.assert_array_equal(policy.act(obs), agent.act(obs, 0.0, {}))
+    assert policy.training_config["num_envs"] == 16
+    assert policy.training_config["dqn"]["batch_size"] == 32
+    assert policy.training_summary["env_steps"] == 6_400
+    assert policy.docking_config == result.curriculum.docking_config
+
+
+def test_figure_4_has_four_panels(trained, tmp_path):
+    out, result = trained
+    png = out / "agent.pt.training.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image as mpimg
+
+    assert mpimg.imread(png).shape[:2] == (840, 1200)
+    again = plot_training_curves(result.episode_log, tmp_path / "fig4.png", window=5)
+    assert again.stat().st_size > 10_000
+
+
+def test_a_reached_threshold_ends_the_phase_early_and_is_logged(tmp_path):
+    cfg = tiny(phase_thresholds=(-1e9, 1e9), phase_max_env_steps=(8_000, 800), return_window=5)
+    result = train_curriculum(cfg, progress=False)
+    first, second = result.phases
+    assert first.reached_threshold and first.env_steps < 8_000
+    assert "reached the threshold" in first.message
+    assert not second.reached_threshold and second.env_steps == 800
+
+
+def test_training_is_reproducible_for_a_seed():
+    cfg = tiny(phase_thresholds=(1e9,), phase_max_env_steps=(1_200,), select_best_policy=False)
+    a = train_curriculum(cfg, progress=False)
+    b = train_curriculum(cfg, progress=False)
+    np.testing.assert_array_equal(a.episodes["episode_return"], b.episodes["episode_return"])
+    for p, q in zip(a.agent.online.parameters(), b.agent.online.parameters(), strict=True):
+        torch.testing.assert_close(p, q)
+
+
+def test_perturbed_readings_change_what_the_agent_sees_not_the_env():
+    dqn = dataclasses.replace(TINY_DQN, learning_starts=800)
+    base = dict(
+        phase_thresholds=(1e9,), phase_max_env_steps=(1_600,), select_best_policy=False, dqn=dqn
+    )
+    noisy_cfg = tiny(
+        **base,
+        perturb_readings=True,
+        perturbation=PerturbationConfig(noise_std=0.01, drop_probability=0.2),
+    )
+    noisy = train_curriculum(noisy_cfg, progress=False)
+    clean = train_curriculum(tiny(**base), progress=False)
+    assert noisy.env_steps == clean.env_steps == 1_600
+    # the first 800 steps act at random with the same seed: same episodes, same env rewards
+    first = clean.episodes["global_step"] <= 800
+    k = int(first.sum())
+    assert k > 0
+    np.testing.assert_allclose(noisy.episodes["episode_return"][:k],
+                               clean.episodes["episode_return"][:k])  # fmt: skip
+    # afterwards the greedy choices see different inputs, so the runs part
+    assert not np.array_equal(noisy.episodes["episode_return"], clean.episodes["episode_return"])
+
+
+def test_config_errors():
+    with pytest.raises(ValueError, match="one value per phase"):
+        CurriculumConfig(phase_thresholds=(0.0,) * 3)
+
+
+def test_phase_changes_relabel_the_kept_buffer(monkeypatch):
+    from mowerlib.agent import curriculum
+    from mowerlib.sim import PAPER_PHASES, curriculum_reward
+
+    calls = []
+    original = curriculum.ReplayBuffer.relabel
+
+    def recording(self, phase, target_v, reward_config):
+        before = len(self)
+        original(self, phase, target_v, reward_config)
+        expected, _ = curriculum_reward(
+            self.next_reading[:before], self.end_kind[:before], phase, target_v, reward_config
+        )
+        np.testing.assert_allclose(self.reward[:before], expected, rtol=1e-6, atol=1e-4)
+        calls.append((phase, before))
+
+    monkeypatch.setattr(curriculum.ReplayBuffer, "relabel", recording)
+    train_curriculum(tiny(phase_max_env_steps=(800,) * 4), progress=False)
+    assert [c[0] for c in calls] == list(PAPER_PHASES[1:])
+    assert [c[1] for c in calls] == [800, 1600, 2400]  # the buffer is kept, not emptied

@@ -99,6 +99,65 @@ def _cmd_detector_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mowerlib.agent import CurriculumConfig, train
+
+    config = CurriculumConfig()
+    if args.seed is not None:
+        config = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, seed=args.seed))
+    result = train(args.out, config, progress=not args.quiet)
+    summary = result.summary()
+    print(f"trained the curriculum in {summary.get('wall_clock_s', float('nan')):.0f} s; "
+          f"agent {result.checkpoint}; episode log {result.episode_log}")  # fmt: skip
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from mowerlib.control import ControlConfig
+    from mowerlib.evaluate import LoopSetup, evaluate_agent, evaluate_policy
+    from mowerlib.reality import load_reality
+
+    reality = load_reality(args.reality)
+    closed_loop = args.detector is not None or args.reality != "ideal" or args.transport != "inproc"
+    closed_loop = closed_loop or args.controller != "ddqn" or args.loop
+    setup = None
+    if closed_loop:
+        # the controller is configured for the latency of the system it runs on
+        control = ControlConfig(assumed_latency_steps=reality.latency_steps)
+        setup = LoopSetup(
+            detector=args.detector, style=args.style, reality=reality, control=control,
+            transport=args.transport, broker=args.broker,
+        )  # fmt: skip
+    label = args.label or ""
+    if args.controller == "ddqn":
+        if args.agent is None:
+            raise ValueError("--agent is required for --controller ddqn")
+        summary = evaluate_agent(args.agent, args.protocol, args.out, seed=args.seed, setup=setup,
+                                 n_trials=args.n, label=label)  # fmt: skip
+    else:
+        from mowerlib.baselines import PController
+        from mowerlib.sim import DockingConfig
+
+        docking = DockingConfig()
+        setup = setup or LoopSetup(reality=reality, control=dataclasses.replace(
+            ControlConfig(), assumed_latency_steps=reality.latency_steps))  # fmt: skip
+        summary = evaluate_policy(PController(docking.action_array), args.protocol, args.out,
+                                  seed=args.seed, docking_config=docking, runner="loop",
+                                  setup=setup, n_trials=args.n, label=label,
+                                  extra={"controller": "p-controller"})  # fmt: skip
+    t = summary["table1"]
+    print(f"{summary['n_trials']} trials, success {summary['success_rate']:.1%}")
+    for row in ("max_abs", "mae", "rmse"):
+        print(f"  {row:8s} X {t[row]['x_cm']:.3f} cm  Y {t[row]['y_cm']:.3f} cm  "
+              f"θ {t[row]['theta_deg']:.3f}°")  # fmt: skip
+    print(f"wrote trials.csv, table1.csv, table1.md, table1.tex, summary.json to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mowerlib", description="Vision-only robot-mower docking: simulator, agent, tools."
@@ -142,6 +201,41 @@ def build_parser() -> argparse.ArgumentParser:
     de.add_argument("--json", required=True)
     de.add_argument("--split", default="test", choices=["train", "val", "test", "all"])
     de.set_defaults(func=_cmd_detector_eval)
+
+    tr = sub.add_parser(
+        "train", help="train the Double DQN agent through the four-phase curriculum"
+    )
+    tr.add_argument("--out", required=True, help="agent checkpoint path (.pt)")
+    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("evaluate", help="docking trials: Table I, Fig. 6")
+    ev.add_argument("--agent", help="agent checkpoint (for --controller ddqn)")
+    ev.add_argument("--controller", choices=["ddqn", "p-controller"], default="ddqn")
+    ev.add_argument("--detector", default=None, help="detector weights: puts it in the loop")
+    ev.add_argument("--style", choices=["sim", "field"], default="field")
+    ev.add_argument("--reality", default="ideal", help="ideal | default | a JSON file")
+    ev.add_argument("--protocol", default="paper90", help="paper90 | random | random-wide")
+    ev.add_argument("--n", type=int, default=None, help="number of starts (random protocols)")
+    ev.add_argument("--transport", choices=["inproc", "mqtt"], default="inproc")
+    ev.add_argument("--broker", default=None, help="HOST:PORT (mqtt; default: start one)")
+    ev.add_argument("--loop", action="store_true",
+                    help="closed loop even with perfect readings, ideal reality")  # fmt: skip
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--label", default=None, help="name for Fig. 6 and the tables")
+    ev.add_argument("--out", required=True)
+    ev.set_defaults(func=_cmd_evaluate)
+
+    from mowerlib.mqtt.dock import add_dock_arguments, main_dock
+    from mowerlib.mqtt.node import add_mower_arguments, main_mower
+
+    mower = sub.add_parser("mower", help="the virtual mower node (MQTT)")
+    add_mower_arguments(mower)
+    mower.set_defaults(func=main_mower)
+    dock = sub.add_parser("dock", help="the controller against a real camera and mower (MQTT)")
+    add_dock_arguments(dock)
+    dock.set_defaults(func=main_dock)
 
     rep = sub.add_parser("reproduce", help="run the notebooks with papermill, regenerate results/")
     rep.add_argument("--smoke", action="store_true", help="small parameters (minutes)")

@@ -23,11 +23,15 @@ import csv
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from mowerlib.control import ControlConfig, ControlLoop, RenderedCamera, TruthReader
+from mowerlib.geometry import Geometry
+from mowerlib.reality import REALITY_PRESETS, RealityConfig, SimulatedMower, mounted_camera
 from mowerlib.results import write_json_atomic
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingEnv, MowerDockingVectorEnv
 
@@ -44,6 +48,10 @@ __all__ = [
     "write_results",
     "evaluate_policy",
     "evaluate_agent",
+    "LoopSetup",
+    "TRANSPORTS",
+    "random_trials",
+    "describe_setup",
     "SUCCESS_X_CM",
     "SUCCESS_THETA_DEG",
     "TABLE1_ROWS",
@@ -160,14 +168,41 @@ def paper90_trials(seed: int = 0) -> list[Trial]:
     return trials
 
 
-PROTOCOLS: dict[str, Callable[[int], list[Trial]]] = {"paper90": paper90_trials}
-"""Protocol name → function(seed) → trials. Add an entry to add a protocol."""
+RANDOM_TRIALS = 100  # default N of the random protocols
 
 
-def protocol_trials(protocol: str, seed: int = 0) -> list[Trial]:
-    """The trials of a named protocol; a clear error for an unknown name."""
+def random_trials(seed: int = 0, n: int = RANDOM_TRIALS, wide: bool = False) -> list[Trial]:
+    """N starts drawn from the paper's distribution (X, Y ~ U(−0.2, 0.2) m, θ ~ U(−30, 30)°),
+    or with `wide` from a wider one (|X| ≤ 0.3 m, Y ∈ [−0.3, 0.3] m, |θ| ≤ 40°)."""
+    rng = np.random.default_rng([seed, 11, int(wide)])
+    if wide:
+        low, high = (-0.3, -0.3, -40.0), (0.3, 0.3, 40.0)
+    else:
+        low, high = (-0.2, -0.2, -30.0), (0.2, 0.2, 30.0)
+    poses = rng.uniform(low, high, size=(n, 3))
+    return [Trial(i, float(x), float(y), float(t), 0, seed * 1000 + i)
+            for i, (x, y, t) in enumerate(poses)]  # fmt: skip
+
+
+PROTOCOLS: dict[str, Callable[..., list[Trial]]] = {
+    "paper90": paper90_trials,
+    "random": random_trials,
+    "random-wide": lambda seed, n=RANDOM_TRIALS: random_trials(seed, n, wide=True),
+}
+"""Protocol name → function(seed[, n]) → trials. Add an entry to add a protocol."""
+
+
+def protocol_trials(protocol: str, seed: int = 0, n: int | None = None) -> list[Trial]:
+    """The trials of a named protocol; a clear error for an unknown name. `n` sets the number
+    of starts of the random protocols (the paper90 grid is fixed)."""
     if protocol not in PROTOCOLS:
         raise ValueError(f"unknown protocol {protocol!r}; known protocols: {sorted(PROTOCOLS)}")
+    if n is not None:
+        if protocol == "paper90":
+            raise ValueError("the paper90 protocol has exactly 90 trials; n applies to random ones")
+        if n < 1:
+            raise ValueError(f"n must be ≥ 1 trials, got {n}")
+        return PROTOCOLS[protocol](seed, n)
     return PROTOCOLS[protocol](seed)
 
 
@@ -230,11 +265,91 @@ def _run_single(
     return results
 
 
+TRANSPORTS = ("inproc", "mqtt")
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """How the closed-loop runner sees and moves the mower (the "hardware" of the trials)."""
+
+    detector: Any = None  # a MarkerDetector (or weights path); None: perfect readings
+    style: str = "field"  # camera image style when a detector is in the loop
+    reality: RealityConfig = field(default_factory=lambda: REALITY_PRESETS["default"])
+    control: ControlConfig = field(default_factory=ControlConfig)
+    transport: str = "inproc"  # "inproc", or "mqtt" (lockstep through a real Mosquitto)
+    broker: str | None = None  # HOST:PORT of a broker with a lockstep node; None: start one
+
+    def __post_init__(self) -> None:
+        if self.transport not in TRANSPORTS:
+            raise ValueError(f"transport must be one of {TRANSPORTS}, got {self.transport!r}")
+        if self.style not in ("sim", "field"):
+            raise ValueError(f"style must be 'sim' or 'field', got {self.style!r}")
+
+
+_LOOP_ENDS = {"observed_y": "docked", "markers_lost": "failed", "max_steps": "time_limit"}
+
+
+def _run_loop(
+    policy: Any, trials: list[Trial], docking: DockingConfig, max_steps: int,
+    setup: LoopSetup | None = None, run_seed: int = 0,
+) -> list[TrialResult]:  # fmt: skip
+    """The closed loop (`mowerlib.control`) per trial: the camera as installed (a mounting
+    error drawn once per run from `run_seed`), the detector or perfect readings, the reality
+    model's mower (seeded per trial), in process or over MQTT. The final pose is where the
+    mower comes to rest after the stop."""
+    from mowerlib.detect.infer import MarkerDetector
+
+    setup = setup or LoopSetup()
+    detector = setup.detector
+    if isinstance(detector, str | os.PathLike):
+        detector = MarkerDetector.load(detector)
+    reality = setup.reality
+    installed = mounted_camera(docking.geometry, reality, np.random.default_rng([run_seed, 7]))
+    control = ControlConfig(**{**setup.control.__dict__, "max_steps": max_steps,
+                               "dt_s": docking.dt_s})  # fmt: skip
+    geometry = Geometry(docking.geometry)  # what the software assumes
+    target_y = float(geometry.target_pose[1])
+    rig = None
+    if setup.transport == "mqtt":
+        from mowerlib.mqtt.lockstep import LockstepRig
+
+        rig = LockstepRig.for_broker(setup.broker) if setup.broker else LockstepRig()
+        rig.__enter__()
+    results = []
+    try:
+        for t in trials:
+            start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
+            loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+            if detector is not None:
+                camera = RenderedCamera(setup.style, installed, seed=t.seed,
+                                        image_noise_sigma=reality.image_noise_sigma)  # fmt: skip
+                truth = None
+            else:
+                camera, truth = None, TruthReader(installed, reality, seed=t.seed)
+            if rig is not None:
+                out = rig.run(loop, start, reality, t.seed, camera=camera, truth=truth)
+            else:
+                mower = SimulatedMower(start, reality, docking.dt_s, np.random.default_rng(t.seed))
+                from mowerlib.control import run_closed_loop
+
+                out = run_closed_loop(loop, mower, camera=camera, truth=truth)
+            x, y, th = out.final_pose
+            end = _LOOP_ENDS.get(out.reason, out.reason)
+            results.append(TrialResult(t, x, y, math.degrees(th), out.steps, end, target_y))
+    finally:
+        if rig is not None:
+            rig.__exit__(None, None, None)
+    return results
+
+
 RUNNERS: dict[str, Callable[..., list[TrialResult]]] = {
     "vector": _run_vector,
     "single": _run_single,
+    "loop": _run_loop,
 }
-"""Runner name → function(policy_fn, trials, docking_config, max_steps) → results."""
+"""Runner name → function(policy, trials, docking_config, max_steps[, setup, run_seed]) →
+results. "vector" and "single" step the training env with perfect readings and stop on the
+true Y; "loop" runs the closed loop (detector, reality model, observed-Y stop, transports)."""
 
 
 def run_protocol(
@@ -245,13 +360,20 @@ def run_protocol(
     docking_config: DockingConfig | None = None,
     runner: str = "vector",
     max_steps: int = 300,
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
 ) -> list[TrialResult]:
     """Run every trial of `protocol` with `policy_fn` (observation(s) → action index(es);
-    the `"vector"` runner passes a batch (N, 12), `"single"` one observation (12,))."""
+    the `"vector"` runner passes a batch (N, 12), `"single"` one observation (12,)); the
+    `"loop"` runner takes a policy object (`act`, and `q_values` if it has them) and `setup`."""
     if runner not in RUNNERS:
         raise ValueError(f"unknown runner {runner!r}; known runners: {sorted(RUNNERS)}")
-    trials = protocol_trials(protocol, seed)
+    trials = protocol_trials(protocol, seed, n_trials)
     docking = docking_config if docking_config is not None else DockingConfig()
+    if runner == "loop":
+        return _run_loop(policy_fn, trials, docking, max_steps, setup, run_seed=seed)
+    if setup is not None:
+        raise ValueError(f"setup applies to the 'loop' runner only, not {runner!r}")
     return RUNNERS[runner](policy_fn, trials, docking, max_steps)
 
 
@@ -323,18 +445,51 @@ def evaluate_policy(
     seed: int = 0,
     docking_config: DockingConfig | None = None,
     runner: str = "vector",
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
+    figures_dir: str | os.PathLike | None = None,
+    label: str = "",
     extra: dict | None = None,
 ) -> dict:
-    """`run_protocol`, then the summary (and the files, when `out_dir` is given)."""
-    results = run_protocol(
-        policy_fn, protocol, seed=seed, docking_config=docking_config, runner=runner
-    )
+    """`run_protocol`, then the summary; with `out_dir` also the files (trials.csv,
+    table1.csv, table1.md, table1.tex beside the paper's, summary.json) and Fig. 6 (into
+    `figures_dir`, default `out_dir`)."""
+    results = run_protocol(policy_fn, protocol, seed=seed, docking_config=docking_config,
+                           runner=runner, setup=setup, n_trials=n_trials)  # fmt: skip
     info = {"protocol": protocol, "seed": seed, "runner": runner, **(extra or {})}
-    if out_dir is not None:
-        return write_results(results, out_dir, info)
-    table = table1(results)
-    return {"success_rate": success_rate(results), "n_trials": len(results), "table1": table,
-            **info}  # fmt: skip
+    if setup is not None:
+        info["setup"] = describe_setup(setup)
+    if out_dir is None:
+        table = table1(results)
+        return {"success_rate": success_rate(results), "n_trials": len(results),
+                "table1": table, **info}  # fmt: skip
+    from mowerlib.report import draw_fig6, table1_latex, table1_markdown
+
+    summary = write_results(results, out_dir, info)
+    out = Path(out_dir)
+    (out / "table1.md").write_text(table1_markdown(summary["table1"], label or protocol))
+    (out / "table1.tex").write_text(table1_latex(summary["table1"], label or protocol))
+    fig_dir = Path(figures_dir) if figures_dir is not None else out
+    name = f"fig6_{label}.png" if label else "fig6.png"
+    draw_fig6([r.row() for r in results], fig_dir / name, title=label)
+    return summary
+
+
+def describe_setup(setup: LoopSetup) -> dict:
+    """A JSON-ready description of a `LoopSetup` (the detector by its path when it has one)."""
+    import dataclasses
+
+    detector = setup.detector
+    if detector is not None and not isinstance(detector, str | os.PathLike):
+        detector = getattr(detector, "path", type(detector).__name__)
+    return {
+        "detector": str(detector) if detector is not None else None,
+        "readings": "detector on rendered frames" if detector is not None else "perfect",
+        "style": setup.style if detector is not None else None,
+        "reality": dataclasses.asdict(setup.reality),
+        "control": dataclasses.asdict(setup.control),
+        "transport": setup.transport,
+    }
 
 
 def evaluate_agent(
@@ -342,22 +497,34 @@ def evaluate_agent(
     protocol: str = "paper90",
     out_dir: str | os.PathLike | None = None,
     seed: int = 0,
-    runner: str = "vector",
+    runner: str | None = None,
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
+    figures_dir: str | os.PathLike | None = None,
+    label: str = "",
 ) -> dict:
-    """Load a trained agent and run `protocol` with perfect readings on the task it was
-    trained on; writes trials.csv, table1.csv, summary.json into `out_dir`."""
+    """Load a trained agent and run `protocol` on the task it was trained on. Without a
+    `setup`: perfect readings in the training env (runner "vector"); with one: the closed loop
+    (runner "loop": detector, reality model, observed-Y stop, transport). Writes the files
+    into `out_dir` when given."""
     from mowerlib.agent.checkpoint import Policy
 
     policy = Policy.load(agent_path)
     docking = policy.docking_config
     env_obs_size = MowerDockingVectorEnv(1, config=docking).single_observation_space.shape[0]
     policy.check_compatible(docking.action_array, env_obs_size)
+    runner = runner or ("loop" if setup is not None else "vector")
+    what = describe_setup(setup)["readings"] if setup is not None else "perfect"
     return evaluate_policy(
-        policy.act,
+        policy if runner == "loop" else policy.act,
         protocol,
         out_dir,
         seed=seed,
         docking_config=docking,
         runner=runner,
-        extra={"agent": str(agent_path), "observation": "geometry (perfect readings)"},
+        setup=setup,
+        n_trials=n_trials,
+        figures_dir=figures_dir,
+        label=label,
+        extra={"agent": str(agent_path), "observation": what},
     )

@@ -335,7 +335,8 @@ def _run_loop(
                 out = run_closed_loop(loop, mower, camera=camera, truth=truth)
             x, y, th = out.final_pose
             end = _LOOP_ENDS.get(out.reason, out.reason)
-            results.append(TrialResult(t, x, y, math.degrees(th), out.steps, end, target_y))
+            moves = out.steps - 1  # frames seen, less the last one that decided the stop
+            results.append(TrialResult(t, x, y, math.degrees(th), moves, end, target_y))
     finally:
         if rig is not None:
             rig.__exit__(None, None, None)

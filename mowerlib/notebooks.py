@@ -33,6 +33,21 @@ NOTEBOOKS: tuple[NotebookSpec, ...] = (
         "01_labeling_and_detector.ipynb",
         {"N_TRAIN_IMAGES": 120, "N_TEST_IMAGES": 40, "EPOCHS": 2, "MAX_MINUTES": 1.0},
     ),
+    NotebookSpec(
+        "03_hardware_evaluation.ipynb",
+        {
+            "PROTOCOL": "random",
+            "N_TRIALS": 3,
+            "SWEEP_TRIALS": 3,
+            "SWEEP_LEVELS": {
+                "reading noise": [0, 2],
+                "dropped detections": [0, 0.2],
+                "latency": [0, 2],
+                "slip": [0, 0.2],
+                "camera mounting": [0, 4],
+            },
+        },
+    ),
 )
 
 

@@ -109,7 +109,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         config = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, seed=args.seed))
     result = train(args.out, config, progress=not args.quiet)
     summary = result.summary()
-    print(f"trained the curriculum in {summary.get('wall_clock_s', float('nan')):.0f} s; "
+    print(f"trained the curriculum in {summary.get('wall_s', float('nan')):.0f} s; "
           f"agent {result.checkpoint}; episode log {result.episode_log}")  # fmt: skip
     return 0
 

@@ -34,6 +34,10 @@ NOTEBOOKS: tuple[NotebookSpec, ...] = (
         {"N_TRAIN_IMAGES": 120, "N_TEST_IMAGES": 40, "EPOCHS": 2, "MAX_MINUTES": 1.0},
     ),
     NotebookSpec(
+        "02_curriculum_training.ipynb",
+        {"NUM_ENVS": 64, "PHASE_MAX_ENV_STEPS": [6000, 6000, 6000, 6000], "LEARNING_STARTS": 1000},
+    ),
+    NotebookSpec(
         "03_hardware_evaluation.ipynb",
         {
             "PROTOCOL": "random",

@@ -49,7 +49,10 @@ def executed(tmp_path_factory):
     def run(stem):
         if stem not in cache:
             spec = next(s for s in NOTEBOOKS if s.stem == stem)
-            extra = {"DATA_DIR": str(out / "data")} if "DATA_DIR" in parameter_names(spec) else {}
+            names = parameter_names(spec)
+            extra = {"DATA_DIR": str(out / "data")} if "DATA_DIR" in names else {}
+            if "LOG_DIR" in names:
+                extra["LOG_DIR"] = str(out / "logs")
             cache[stem] = run_notebook(spec, out, out / "executed", smoke=True, parameters=extra)
         return cache[stem], out
 
@@ -93,3 +96,35 @@ def test_notebook_01_labeling_and_detector(executed):
     for fig in ("fig5_labelled_samples.png", "prelabel_review_sheet.png",
                 "detector_loss_curves.png", "detector_center_error_hist.png"):  # fmt: skip
         assert (out / "figures" / fig).stat().st_size > 10_000
+
+
+@pytest.mark.notebook
+def test_notebook_02_curriculum_training(executed):
+    record, out = executed("02_curriculum_training")
+    assert record["phase_env_steps"] and len(record["phase_env_steps"]) == 4
+    assert all(steps >= 6000 for steps in record["phase_env_steps"])  # each budget was spent
+    assert record["paper90_perfect"]["n_trials"] == 90
+    assert 0.0 <= record["paper90_perfect"]["success_rate"] <= 1.0
+    assert record["wall_clock_s"] > 0
+    assert (out / "agent.pt").stat().st_size > 1000
+    assert (out / "figures" / "fig4_training_curves.png").stat().st_size > 10_000
+
+
+@pytest.mark.notebook
+def test_notebook_03_hardware_evaluation(executed):
+    record, out = executed("03_hardware_evaluation")
+    assert record["n_trials"] == 3 and record["protocol"] == "random"
+    assert set(record["comparison"]) == {
+        "paper (hardware)",
+        "DDQN + field detector + reality model",
+        "DDQN + perfect readings",
+        "P-controller + field detector + reality model",
+    }
+    assert set(record["robustness"]) == {"reading noise", "dropped detections", "latency",
+                                         "slip", "camera mounting"}  # fmt: skip
+    for entry in record["robustness"].values():
+        assert entry["controllers"] == ["DDQN", "P-controller"]
+        assert all(len(entry[name]) == 2 for name in entry["controllers"])
+    for fig in record["figures"]:
+        assert (out / fig).stat().st_size > 10_000
+    assert "(3.800)" in (out / "evaluation" / "ddqn_field_detector" / "table1.md").read_text()

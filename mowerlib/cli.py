@@ -27,20 +27,31 @@ def _cmd_bench_sim(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from mowerlib.notebooks import NOTEBOOKS, run_notebook
-    from mowerlib.results import results_dir
+    from mowerlib.results import PROJECT_ROOT, results_dir, write_json_atomic
 
-    results = results_dir(args.results)
+    default = PROJECT_ROOT / "results" / ("smoke" if args.smoke else "")
+    results = results_dir(args.results or default)  # a smoke run never overwrites results/
     executed = Path(args.executed) if args.executed else results / "notebooks"
     wanted = set(args.only or [])
+    unknown = wanted - {s.stem for s in NOTEBOOKS} - {s.name for s in NOTEBOOKS}
+    if unknown:
+        raise ValueError(
+            f"unknown notebooks {sorted(unknown)}; known: {[s.stem for s in NOTEBOOKS]}"
+        )
     t0 = time.perf_counter()
+    timing = {}
     for spec in NOTEBOOKS:
         if wanted and spec.stem not in wanted and spec.name not in wanted:
             continue
         print(f"running {spec.name}{' (smoke)' if args.smoke else ''} ...", flush=True)
         record = run_notebook(spec, results, executed, smoke=args.smoke)
+        timing[spec.stem] = record["_wall_clock_s"]
         print(f"  done in {record['_wall_clock_s']:.1f} s → {results / (spec.stem + '.json')}")
-    print(f"reproduction finished in {time.perf_counter() - t0:.1f} s; executed notebooks in "
-          f"{executed}")  # fmt: skip
+    total = time.perf_counter() - t0
+    if not wanted:
+        write_json_atomic(results / "reproduce_timing.json",
+                          {"smoke": args.smoke, "notebooks_s": timing, "total_s": total})  # fmt: skip
+    print(f"reproduction finished in {total:.1f} s; executed notebooks in {executed}")
     return 0
 
 

@@ -18,6 +18,9 @@ stop land close to the line on a real machine, both switchable in `ControlConfig
 
 A missed detection holds that marker's last reading and is counted; after
 `max_missed_in_row` frames with a marker missing the loop stops the mower ("markers lost").
+A reading that cannot be right is treated as a miss too: one whose two markers no rigid mower
+explains (least-squares residual above `gate_residual_px`, e.g. a red flower taken for the stop
+button), or whose pose jumps further than the mower can move (`gate_jump_m`).
 """
 
 from __future__ import annotations
@@ -65,6 +68,9 @@ class ControlConfig:
     max_missed_in_row: int = 5  # frames with a marker missing before the loop stops the mower
     max_steps: int = 300  # 60 s at 5 Hz
     dt_s: float = 0.2
+    gate_residual_px: float = 4.0  # a reading no rigid mower explains this well is a miss (0: off)
+    gate_jump_m: float = 0.15  # a reading whose pose jumps further than this is a miss (0: off)
+    gate_turn_deg: float = 15.0  # ... or turns further than this in one frame (0: off)
 
     def __post_init__(self) -> None:
         if self.stop_rule not in STOP_RULES:
@@ -125,6 +131,8 @@ class ControlLoop:
         self.missed_total = 0
         self.steps = 0
         self.stopped = False
+        self.rejected = 0
+        self.last_pose: np.ndarray | None = None
 
     # ------------------------------------------------------------------ one frame
     def step(self, frame: np.ndarray | None = None, readings: np.ndarray | None = None) -> Decision:
@@ -141,6 +149,9 @@ class ControlLoop:
             raise ValueError(f"readings must be 4 numbers (u1, v1, u2, v2), got shape {raw.shape}")
         self.steps += 1
         missing = ~np.isfinite(raw)
+        if not missing.any() and np.isfinite(self.last).all() and self._implausible(raw):
+            missing[:] = True  # the whole reading is rejected: hold the last one
+            self.rejected += 1
         missed = int(missing[:2].any()) + int(missing[2:].any())
         held = np.where(missing, self.last, raw)
         if missed:
@@ -161,6 +172,7 @@ class ControlLoop:
         else:
             self.history.append(held)
         pose = self.geometry.estimate_pose(held)[0]
+        self.last_pose = pose
         if self.steps > self.config.max_steps:
             return self._stop("max_steps", held, missed, pose)
 
@@ -181,6 +193,26 @@ class ControlLoop:
         if self.config.assumed_latency_steps > 0:
             self.in_flight.append(v)
         return Decision(v, omega, action, False, "", held, pose, missed)
+
+    def _implausible(self, raw: np.ndarray) -> bool:
+        """True when a complete reading is inconsistent with a rigid mower or jumps."""
+        cfg = self.config
+        if cfg.gate_residual_px <= 0 and cfg.gate_jump_m <= 0 and cfg.gate_turn_deg <= 0:
+            return False
+        pose = self.geometry.estimate_pose(raw)[0]
+        if cfg.gate_residual_px > 0:
+            gcfg = self.geometry.config
+            scale = np.array([gcfg.image_width, gcfg.image_height] * 2) / 2
+            fit = self.geometry.marker_centers(pose)[0]
+            if np.abs((fit - raw) * scale).max() > cfg.gate_residual_px:
+                return True
+        if self.last_pose is not None:
+            if cfg.gate_jump_m > 0 and np.hypot(*(pose[:2] - self.last_pose[:2])) > cfg.gate_jump_m:
+                return True
+            turn = math.degrees(abs(pose[2] - self.last_pose[2]))
+            if cfg.gate_turn_deg > 0 and turn > cfg.gate_turn_deg:
+                return True
+        return False
 
     def _choose(self, obs: np.ndarray, slow: bool) -> int:
         q_values = getattr(self.policy, "q_values", None)

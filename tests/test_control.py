@@ -214,3 +214,21 @@ def test_p_controller_tuning_uses_random_starts_and_finds_working_gains():
     assert len(results) == 4
     top = max(r["success_rate"] for r in results)
     assert top >= 0.95 and isinstance(best, PControllerConfig)
+
+
+def test_an_implausible_reading_is_rejected_and_held():
+    loop = p_loop()
+    geometry = Geometry()
+    good = geometry.marker_centers(np.array([0.05, 0.3, 0.1]))[0]
+    loop.step(readings=good)
+    flower = good.copy()
+    flower[0] += 0.3  # the "stop button" jumps 48 px sideways: no rigid mower does that
+    d = loop.step(readings=flower)
+    assert loop.rejected == 1 and d.missed == 2 and not d.stop
+    np.testing.assert_allclose(d.readings, good)
+    far = geometry.marker_centers(np.array([0.05, 0.6, 0.1]))[0]  # consistent, but 30 cm away
+    d = loop.step(readings=far)
+    assert loop.rejected == 2
+    near = geometry.marker_centers(np.array([0.05, 0.32, 0.1]))[0]
+    d = loop.step(readings=near)
+    assert loop.rejected == 2 and d.missed == 0

@@ -45,7 +45,7 @@ class CheckpointError(ValueError):
 class DetectorTrainConfig:
     """Optimisation settings of `train_detector`; stored in the checkpoint."""
 
-    epochs: int = 40  # passes over the training images
+    epochs: int = 24  # passes over the training images
     batch_size: int = 32
     lr: float = 4e-3  # peak of the one-cycle schedule (AdamW)
     weight_decay: float = 1e-4
@@ -54,6 +54,7 @@ class DetectorTrainConfig:
     flip_probability: float = 0.5  # horizontal flips
     center_weight: float = 1.0  # loss weight of the center error (px)
     size_weight: float = 1.0  # loss weight of the log-size error
+    hard_negative_weight: float = 1.0  # loss weight of the worst false cell per image and class
     seed: int = 0
     threads: int = 2  # torch intra-op threads
     max_minutes: float | None = None  # stop early (and say so) past this wall-clock budget
@@ -111,6 +112,12 @@ def detector_loss(
     pos = obj_target > 0
     loss_pos = bce[pos].mean() if pos.any() else bce.sum() * 0
     loss_neg = bce[~pos].mean()
+    # hard negatives: per image and class, the most confident cell away from the true center
+    # (a marker hidden by a leaf, out of view, or a red flower) — averaged over all cells it
+    # would weigh 1/900 of an image and the network would keep guessing from context
+    near = F.max_pool2d(obj_target, kernel_size=3, stride=1, padding=1) > 0  # (B, C, Gh, Gw)
+    hard = torch.where(near, torch.zeros_like(bce), bce).flatten(2).max(dim=-1).values  # (B, C)
+    loss_neg = loss_neg + train.hard_negative_weight * hard.mean()
     if len(t["b"]):
         grid = decode_grid(raw, config)
         index = (t["b"], t["c"], t["gy"], t["gx"])

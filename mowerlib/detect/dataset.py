@@ -28,6 +28,7 @@ __all__ = [
     "render_labelled",
     "make_dataset",
     "ensure_dataset",
+    "generator_fingerprint",
 ]
 
 STYLES = ("sim", "field")
@@ -38,12 +39,12 @@ class DatasetConfig:
     """Pose coverage and split sizes of a generated dataset."""
 
     split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)  # train, val, test
-    wide_x_m: tuple[float, float] = (-0.5, 0.5)  # the wide part of the pose mixture
+    wide_x_m: tuple[float, float] = (-0.6, 0.6)  # the wide part of the pose mixture
     wide_y_m: tuple[float, float] = (-0.45, 1.05)
-    wide_theta_deg: tuple[float, float] = (-55.0, 55.0)
+    wide_theta_deg: tuple[float, float] = (-65.0, 65.0)
     near_target_fraction: float = 0.3  # poses near the docking pose (the precision that counts)
     start_region_fraction: float = 0.25  # poses from the paper's start distribution
-    sim_occlusion_probability: float = 0.04  # sim style: a white blob hides one marker
+    sim_occlusion_probability: float = 0.1  # sim style: a white blob hides one marker
 
 
 def sample_poses(n: int, rng: np.random.Generator, config: DatasetConfig) -> np.ndarray:
@@ -170,8 +171,21 @@ def make_dataset(
             bar.update(1)
         sizes[split] = int(count)
     bar.close()
-    write_data_yaml(out, {"style": style, "seed": seed, "n": n})
+    write_data_yaml(out, {"style": style, "seed": seed, "n": n,
+                          "generator": generator_fingerprint(config, geometry_config)})  # fmt: skip
     return sizes
+
+
+def generator_fingerprint(
+    config: DatasetConfig | None = None, geometry_config: GeometryConfig | None = None
+) -> str:
+    """A short hash of everything that shapes a generated dataset, so a stale one is remade."""
+    import hashlib
+
+    text = repr(
+        (config or DatasetConfig(), geometry_config or GeometryConfig(), FieldStyleConfig())
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def ensure_dataset(style: str, n: int, out: str | Path, seed: int, progress: bool = True) -> bool:
@@ -184,7 +198,8 @@ def ensure_dataset(style: str, n: int, out: str | Path, seed: int, progress: boo
     out = Path(out)
     if (out / "data.yaml").exists():
         meta = read_data_yaml(out)
-        if (meta.get("style"), meta.get("n"), meta.get("seed")) == (style, n, seed):
+        same = (meta.get("style"), meta.get("n"), meta.get("seed")) == (style, n, seed)
+        if same and meta.get("generator") == generator_fingerprint():
             return False
     make_dataset(style, n, out, seed, progress=progress)
     return True

@@ -59,7 +59,11 @@ class ConvBNAct(nn.Module):
 
 
 class SmallCNN(nn.Module):
-    """Stride-8 feature extractor: three stride-2 stages, then a dilated block for context."""
+    """Stride-8 feature extractor: three stride-2 stages, then dilated blocks for context.
+
+    The dilated blocks widen the receptive field to about 100 px, so a cell sees the mower
+    body and the other marker: what tells the stop button from a red flower on the lawn.
+    """
 
     def __init__(self, widths: tuple[int, ...]) -> None:
         super().__init__()
@@ -71,6 +75,7 @@ class SmallCNN(nn.Module):
             ConvBNAct(w1, w2, stride=2),  # (B, w2, H/8, W/8)
             ConvBNAct(w2, w3),
             ConvBNAct(w3, w3, dilation=2),  # wider receptive field, same grid
+            ConvBNAct(w3, w3, dilation=4),
         )
         self.out_channels = w3
 

@@ -47,7 +47,7 @@ class FieldStyleConfig:
     camera_jitter_m: float = 0.02  # ± on each camera coordinate
     camera_jitter_deg: float = 1.0  # ± on pitch, yaw and roll
     n_distractors: tuple[int, int] = (2, 9)
-    occlusion_probability: float = 0.05
+    occlusion_probability: float = 0.15  # frames with one marker hidden (labelled absent)
     shadow_probability: float = 0.5
     blur_sigma_px: tuple[float, float] = (0.0, 0.9)
     motion_blur_probability: float = 0.2

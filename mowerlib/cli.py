@@ -49,8 +49,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"  done in {record['_wall_clock_s']:.1f} s → {results / (spec.stem + '.json')}")
     total = time.perf_counter() - t0
     if not wanted:
-        write_json_atomic(results / "reproduce_timing.json",
-                          {"smoke": args.smoke, "notebooks_s": timing, "total_s": total})  # fmt: skip
+        timing_record = {"smoke": args.smoke, "notebooks_s": timing, "total_s": total}
+        write_json_atomic(results / "reproduce_timing.json", timing_record)
     print(f"reproduction finished in {total:.1f} s; executed notebooks in {executed}")
     return 0
 

@@ -12,9 +12,12 @@ stop land close to the line on a real machine, both switchable in `ControlConfig
 - `stop_rule="predictive"` (default) stops when the observed Y plus the travel of the
   commands still in flight (the known command latency) is nearer the line than one more step
   would be; `"paper"` stops at the first observed Y ≥ 1 m.
-- `slow_zone_m`: within this distance of the line only the slowest speed is allowed (the
-  policy's best action among them), so the final step is short. The agent was trained
-  without it; it changes the speed only, never the steering chosen from the Q values.
+- `slow_zone_m`: within this distance of the line only the slowest speed is used — the
+  policy's steering at the slowest speed (`slow_zone_mode="keep_steering"`, default) or its
+  best slowest action (`"best_slow"`) — so the final step is short.
+- `compensate_latency`: the policy acts on the readings predicted for the moment its command
+  takes effect (the pose estimate carried through the commands still in flight: a Smith
+  predictor), so a policy trained without delay sees the world as it did in training.
 
 A missed detection holds that marker's last reading and is counted; after
 `max_missed_in_row` frames with a marker missing the loop stops the mower ("markers lost").
@@ -36,6 +39,7 @@ import numpy as np
 
 from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.reality import RealityConfig, SimulatedMower
+from mowerlib.sim.kinematics import step_unicycle_one
 
 __all__ = [
     "ControlConfig",
@@ -64,7 +68,10 @@ class ControlConfig:
     stop_y_m: float = 1.0  # the stop line (the paper's: observed Y exceeds 1 m)
     stop_rule: str = "predictive"  # "predictive" or "paper" (see module doc)
     assumed_latency_steps: int = 1  # command latency the loop expects when predicting a stop
-    slow_zone_m: float = 0.12  # within this of the line, only the slowest speed (0 disables)
+    slow_zone_m: float | None = None  # within this of the line only the slowest speed; None:
+    # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables
+    slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
+    compensate_latency: bool = True  # feed the policy the readings predicted past the latency
     max_missed_in_row: int = 5  # frames with a marker missing before the loop stops the mower
     max_steps: int = 300  # 60 s at 5 Hz
     dt_s: float = 0.2
@@ -75,6 +82,11 @@ class ControlConfig:
     def __post_init__(self) -> None:
         if self.stop_rule not in STOP_RULES:
             raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
+        if self.slow_zone_mode not in ("keep_steering", "best_slow"):
+            raise ValueError(
+                f"slow_zone_mode must be 'keep_steering' or 'best_slow', "
+                f"got {self.slow_zone_mode!r}"
+            )
         if self.max_missed_in_row < 1:
             raise ValueError(f"max_missed_in_row must be ≥ 1, got {self.max_missed_in_row}")
 
@@ -120,13 +132,20 @@ class ControlLoop:
         self.reader = reader
         self.config = config or ControlConfig()
         self.slowest = float(self.actions[:, 0].min())
+        zone = self.config.slow_zone_m
+        fastest_step = float(self.actions[:, 0].max()) * self.config.dt_s
+        self.slow_zone = fastest_step if zone is None else zone
         self.slow_mask = np.isclose(self.actions[:, 0], self.slowest)
         self.reset()
 
     def reset(self) -> None:
         self.history: deque[np.ndarray] = deque(maxlen=HISTORY)
         self.last = np.full(4, np.nan)
-        self.in_flight: deque[float] = deque(maxlen=max(self.config.assumed_latency_steps, 1))
+        # commands sent but not yet executed (the assumed latency), as (v, ω)
+        self.in_flight: deque[tuple[float, float]] = deque(
+            maxlen=max(self.config.assumed_latency_steps, 1)
+        )
+        self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY)
         self.missed_in_row = 0
         self.missed_total = 0
         self.steps = 0
@@ -176,22 +195,34 @@ class ControlLoop:
         if self.steps > self.config.max_steps:
             return self._stop("max_steps", held, missed, pose)
 
-        # where would the mower come to rest if we stopped now? (commands still in flight)
-        travel = sum(self.in_flight) * self.config.dt_s * math.cos(pose[2])
-        y_rest = pose[1] + travel
+        # where the mower will be once the commands in flight have run: where it comes to rest
+        # if we stop now, and (with `compensate_latency`) what the policy should act on — a
+        # Smith predictor, so the policy sees the world as in training, without the delay
+        rest = tuple(float(p) for p in pose)
+        for v_sent, w_sent in self.in_flight:
+            rest = step_unicycle_one(*rest, v_sent, w_sent, self.config.dt_s)
+        y_rest = rest[1]
         line = self.config.stop_y_m
         if self.config.stop_rule == "paper" and pose[1] >= line:
             return self._stop("observed_y", held, missed, pose)
-        obs = np.concatenate(list(self.history)).astype(np.float32)  # (12,) oldest first
-        slow = self.config.slow_zone_m > 0 and y_rest >= line - self.config.slow_zone_m
+        if self.config.compensate_latency and self.in_flight:
+            predicted = self.geometry.marker_centers(np.array(rest))[0]
+        else:
+            predicted = held
+        if not self.policy_history:
+            self.policy_history.extend([predicted] * HISTORY)
+        else:
+            self.policy_history.append(predicted)
+        obs = np.concatenate(list(self.policy_history)).astype(np.float32)  # (12,) oldest first
+        slow = self.slow_zone > 0 and y_rest >= line - self.slow_zone
         action = self._choose(obs, slow)
         v, omega = (float(x) for x in self.actions[action])
         if self.config.stop_rule == "predictive":
-            step_travel = v * self.config.dt_s * math.cos(pose[2])
+            step_travel = v * self.config.dt_s * math.cos(rest[2])
             if y_rest >= line - step_travel / 2:  # stopping now lands nearer the line
                 return self._stop("observed_y", held, missed, pose)
         if self.config.assumed_latency_steps > 0:
-            self.in_flight.append(v)
+            self.in_flight.append((v, omega))
         return Decision(v, omega, action, False, "", held, pose, missed)
 
     def _implausible(self, raw: np.ndarray) -> bool:
@@ -216,12 +247,13 @@ class ControlLoop:
 
     def _choose(self, obs: np.ndarray, slow: bool) -> int:
         q_values = getattr(self.policy, "q_values", None)
-        if q_values is not None:
+        if slow and self.config.slow_zone_mode == "best_slow" and q_values is not None:
             q = np.asarray(q_values(obs), dtype=float).reshape(-1)  # (A,)
-            if slow:
-                q = np.where(self.slow_mask, q, -np.inf)
-            return int(np.argmax(q))
-        action = int(self.policy.act(obs))
+            return int(np.argmax(np.where(self.slow_mask, q, -np.inf)))
+        if q_values is not None:
+            action = int(np.argmax(np.asarray(q_values(obs), dtype=float).reshape(-1)))
+        else:
+            action = int(self.policy.act(obs))
         if slow and not self.slow_mask[action]:  # same steering, slowest speed
             omega = self.actions[action, 1]
             candidates = np.flatnonzero(self.slow_mask)

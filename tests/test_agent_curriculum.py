@@ -177,3 +177,49 @@ def test_phase_changes_relabel_the_kept_buffer(monkeypatch):
     train_curriculum(tiny(phase_max_env_steps=(800,) * 4), progress=False)
     assert [c[0] for c in calls] == list(PAPER_PHASES[1:])
     assert [c[1] for c in calls] == [800, 1600, 2400]  # the buffer is kept, not emptied
+
+
+def test_greedy_validation_figures_match_single_env_rollouts():
+    import math
+
+    from mowerlib.agent.curriculum import GreedyValidation
+    from mowerlib.sim import DockingConfig, MowerDockingEnv
+
+    class Straight:  # always (0.2 m/s, 0 rad/s)
+        def act(self, obs, epsilon, workspace=None):
+            return np.full(len(obs), 17)
+
+    task = DockingConfig()
+    wide = dataclasses.replace(task, start_x_m=(-0.3, 0.3), start_theta_deg=(-40.0, 40.0))
+    validation = GreedyValidation(wide, 60, seed=0, max_episode_steps=300, task=task)
+    figures = validation.run(Straight(), phase=4)
+    inside = validation.in_task
+    assert np.all(np.abs(validation.poses[:, 0]) <= 0.3)  # drawn from the training box
+    np.testing.assert_array_equal(
+        inside, (np.abs(validation.poses[:, 0]) <= 0.2) & (np.abs(validation.poses[:, 2]) <= 30)
+    )
+    assert 10 < inside.sum() < 50
+    env = MowerDockingEnv(curriculum_phase=4)
+    x_cm, th, ret, ok = [], [], [], []
+    for pose in validation.poses:
+        env.reset(options={"pose": tuple(pose)})
+        total, done = 0.0, False
+        while not done:
+            _, r, done, trunc, info = env.step(17)
+            total += r
+            done = done or trunc
+        x, _, theta = info["pose"]
+        x_cm.append(100 * abs(x))
+        th.append(abs(math.degrees(theta)))
+        ret.append(total)
+        ok.append(info["end_kind"] == EndKind.DOCKED and x_cm[-1] < 4 and th[-1] < 7)
+    x_cm, th, ok = np.array(x_cm), np.array(th), np.array(ok)
+    assert figures["return"] == pytest.approx(np.mean(ret), rel=1e-9)  # every start
+    assert figures["success_rate"] == pytest.approx(ok.mean())
+    assert figures["mae_x_cm"] == pytest.approx(x_cm[inside].mean(), rel=1e-9)  # task's box
+    assert figures["mae_theta_deg"] == pytest.approx(th[inside].mean(), rel=1e-9)
+    precise = (ok & (x_cm < 2) & (th < 3))[inside]
+    assert figures["precise_rate"] == pytest.approx(precise.mean())
+    offsets = 0.5 * (x_cm[inside].mean() / 0.5 + th[inside].mean())
+    assert figures["score"] == pytest.approx((ok.mean(), precise.mean(), -offsets))
+    assert 0 < ok.mean() < 1  # the straight policy docks some starts, not all

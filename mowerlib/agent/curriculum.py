@@ -6,12 +6,27 @@ threshold, or when its env-step budget runs out; the log says which. On a phase 
 replay buffer is relabelled with the new phase's reward instead of being thrown away, and the
 sub-envs are reset so that no episode mixes two rewards.
 
+What the defaults add to the paper's recipe, each for a measured reason (the config fields
+say more; figures in `results/benchmarks/agent_training.json`):
+
+- training starts from a wider box than the paper's (±0.3 m, ±0.3 m, ±40°), so the
+  paper90 grid's corners lie inside the training distribution;
+- every sampled transition is replaced by its left–right mirror image with probability 1/2
+  (the task is symmetric), which removes a left/right bias the agent otherwise picks up;
+- the network sees the lateral readings u magnified (scale 0.05): the last centimetre is a
+  change of 0.02 in u1;
+- the final phase trains to its budget and the best greedy snapshot on fixed random
+  validation starts (the task's box, not the paper90 grid) is kept: the greedy policy of a
+  DQN with this small network jitters from update to update (docking rates on the grid of
+  0.6–1.0 within a few thousand updates), and the reward is flat inside the bonus zone,
+  so neither the last weights nor the return pick a precise policy.
+
 How the default thresholds were chosen: see `CurriculumConfig.phase_thresholds`.
 """
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import logging
 import os
 import time
@@ -23,11 +38,20 @@ import numpy as np
 import torch
 
 from mowerlib.agent.dqn import DoubleDQN, DQNConfig, epsilon_at
+from mowerlib.agent.logs import (
+    EPISODE_LOG_COLUMNS,
+    EpisodeLog,
+    MovingAverage,
+    plot_training_curves,
+    read_episode_log,
+    write_episode_csv,
+)
 from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import PerturbationConfig, ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
+from mowerlib.agent.validation import GreedyValidation
 from mowerlib.geometry import Geometry
-from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
+from mowerlib.sim import DockingConfig, MowerDockingVectorEnv
 
 __all__ = [
     "CurriculumConfig",
@@ -40,26 +64,9 @@ __all__ = [
     "MovingAverage",
     "GreedyValidation",
     "EPISODE_LOG_COLUMNS",
-    "SUCCESS_X_M",
-    "SUCCESS_THETA_DEG",
 ]
 
 log = logging.getLogger(__name__)
-
-SUCCESS_X_M = 0.04  # the paper's success: |X| < 4 cm at the stop ...
-SUCCESS_THETA_DEG = 7.0  # ... and |θ| < 7°
-
-EPISODE_LOG_COLUMNS = (
-    "phase",
-    "global_step",
-    "episode_return",
-    "episode_length",
-    "end_kind",
-    "success",
-    "x_error_cm",
-    "y_error_cm",
-    "theta_error_deg",
-)
 
 
 @dataclass(frozen=True)
@@ -70,15 +77,31 @@ class CurriculumConfig:
     """sub-envs of the vector env stepped in lockstep"""
     max_episode_steps: int = 300
     """time limit (a truncation, bootstrapped)"""
-    phase_thresholds: tuple[float, ...] = (-400.0, -300.0, 0.0, 60.0)
-    """moving-average episode return that ends each phase. Chosen from runs with these
-    defaults: a phase-1 policy that reliably drives to Y = 1 m scores about −370 (the
-    penalties of a fast, roughly centered approach), so −400 ends phase 1 once the mower
-    docks instead of failing; in phase 2 a policy that stops in the neutral zone scores about
-    −280; phases 3–4 require most stops to earn the 150 bonus (ε-greedy exploration costs a
-    few), which is what produces millimetre final errors."""
-    phase_max_env_steps: tuple[int, ...] = (3_000_000, 3_000_000, 4_000_000, 6_000_000)
-    """env steps (summed over sub-envs) after which a phase ends even below its threshold"""
+    start_x_m: tuple[float, float] | None = (-0.3, 0.3)
+    """training start X ~ U(low, high); None: the docking config's (the paper's ±0.2 m)"""
+    start_y_m: tuple[float, float] | None = (-0.3, 0.3)
+    """training start Y ~ U(low, high); None: the docking config's"""
+    start_theta_deg: tuple[float, float] | None = (-40.0, 40.0)
+    """training start θ ~ U(low, high); None: the docking config's (±30°). Wider than the
+    paper's box so that the paper90 grid's corners (e.g. X = 0.2 m, Y = 0.2 m, θ = −30°:
+    close, offset and heading away, which needs a slow, sharp turn) lie inside the training
+    distribution rather than on its edge, where few episodes start"""
+    phase_thresholds: tuple[float | None, ...] = (-260.0, -130.0, -150.0, None)
+    """moving-average episode return (over `return_window` episodes of the phase, ε-greedy,
+    training starts) that ends each phase; None: the phase runs its whole budget. Chosen
+    from five seeds trained with every phase at a fixed budget: phase 1's average levels off
+    at −240 … −250 (a fast approach that docks), which −260 catches after ~1.5M steps;
+    phase 2 starts at −270 … −150 (the relabelled phase-1 policy already earns some bonuses)
+    and peaks at −105 … −130, so −130 marks a policy that has learned the phase (0.3–0.7M
+    steps; one seed in five runs to the budget); phase 3 starts at −330 … −150 and peaks at
+    −150 … −125, passing −150 after 0–2M steps. In phase 4 the return stopped tracking
+    precision (its average at the best snapshots ranged from −210 to −130: inside the bonus
+    zone the reward is flat), so the final phase trains to its budget and
+    `select_best_policy` keeps its best snapshot."""
+    phase_max_env_steps: tuple[int, ...] = (2_500_000, 2_500_000, 2_500_000, 6_000_000)
+    """env steps (summed over sub-envs) after which a phase ends even below its threshold;
+    the final phase's budget is where the precision comes from (the best snapshots came
+    2–5M steps into it)"""
     return_window: int = 1000
     """episodes in the moving average"""
     perturb_readings: bool = False
@@ -87,16 +110,27 @@ class CurriculumConfig:
     """the perturbation's levels when `perturb_readings`"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
+    observation_u_scale: float | None = 0.05
+    """the network's input scale for the u (lateral) readings; None: their spread over the
+    task envelope (~0.2, see `observation_normalization`). 0.05 magnifies the readings that
+    decide the last centimetre (1 cm of X moves u1 by 0.02): with it, the seeds that had
+    stalled at ~1 cm errors reached millimetres, while 0.02 (and a v scale of 0.1) made
+    training less stable"""
+    observation_v_scale: float | None = None
+    """the same for the v (distance) readings"""
     mirror_augmentation: bool = True
     """replace each sampled transition by its left–right mirror image with probability 1/2
     (the task is symmetric; see `mirror_permutation`): twice the data, and no left/right bias"""
     select_best_policy: bool = True
-    """keep the final phase's best greedy snapshot (by validation return) as the result,
-    rather than the weights of its last update: the greedy policy of a DQN jitters from one
-    update to the next, and this picks a good moment, as the paper's return threshold does"""
-    validation_starts: int = 256
-    """random start poses (fixed, seeded, from the training distribution) of the validation"""
-    validation_every: int = 100
+    """keep the final phase's best greedy snapshot as the result, rather than the weights of
+    its last update: the greedy policy of a DQN jitters from one update to the next, and
+    this picks a good moment, as the paper's return threshold does. Best = most validation
+    starts docked within the paper's limits (|X| < 4 cm, |θ| < 7°), then the most within
+    2 cm and 3°, then the smallest mean final offsets (see `GreedyValidation.run`)"""
+    validation_starts: int = 1024
+    """random start poses (fixed, seeded, from the training distribution; about a third fall
+    in the task's box) of the validation"""
+    validation_every: int = 250
     """vector steps between two validations in the final phase"""
     seed: int = 0
     """seeds the env; the learner is seeded by `dqn.seed`"""
@@ -118,7 +152,7 @@ class PhaseRecord:
     """How one phase went."""
 
     phase: int
-    threshold: float
+    threshold: float | None  # None: the phase ran its budget by design
     env_steps: int
     episodes: int
     updates: int
@@ -159,157 +193,42 @@ class CurriculumResult:
             "env_steps_per_s": self.env_steps_per_s,
             "updates_per_s": self.updates_per_s,
             "episodes": int(len(self.episodes["phase"])),
-            "phases": [vars(p).copy() for p in self.phases],
+            "phases": [
+                {
+                    k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                    for k, v in vars(p).items()
+                }  # fmt: skip
+                for p in self.phases
+            ],
             "selected": self.selected,
         }
 
 
-class _EpisodeLog:
-    """Collects finished episodes as arrays (cheap per step), exposes them by column."""
-
-    def __init__(self) -> None:
-        self._chunks: list[dict[str, np.ndarray]] = []
-
-    def add(self, **columns: np.ndarray) -> None:
-        self._chunks.append(columns)
-
-    def columns(self) -> dict[str, np.ndarray]:
-        if not self._chunks:
-            return {name: np.zeros(0) for name in EPISODE_LOG_COLUMNS}
-        return {
-            name: np.concatenate([c[name] for c in self._chunks]) for name in EPISODE_LOG_COLUMNS
-        }
-
-
-def _write_episode_csv(path: Path, episodes: dict[str, np.ndarray]) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    n = len(episodes["phase"])
-    with open(tmp, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(EPISODE_LOG_COLUMNS)
-        for i in range(n):
-            writer.writerow(
-                [
-                    int(episodes["phase"][i]),
-                    int(episodes["global_step"][i]),
-                    f"{episodes['episode_return'][i]:.4f}",
-                    int(episodes["episode_length"][i]),
-                    int(episodes["end_kind"][i]),
-                    int(episodes["success"][i]),
-                    f"{episodes['x_error_cm'][i]:.4f}",
-                    f"{episodes['y_error_cm'][i]:.4f}",
-                    f"{episodes['theta_error_deg'][i]:.4f}",
-                ]
-            )
-    os.replace(tmp, path)
-    return path
-
-
-def read_episode_log(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The per-episode CSV back as column → array."""
-    data = np.genfromtxt(path, delimiter=",", names=True, dtype=float, ndmin=1)
-    return {name: np.asarray(data[name]) for name in EPISODE_LOG_COLUMNS}
-
-
-def approach_potential(docking: DockingConfig, gamma: float, speed_m_s: float | None = None):
-    """Φ(obs): the discounted return (v-tracking penalties only) of driving straight at full
-    speed from the observed distance, looked up by the newest v1 reading. Any Φ leaves the
-    optimal policy unchanged; this one is close to V, so the learner fits the small rest."""
-    geometry = Geometry(docking.geometry)
-    step = (speed_m_s or float(docking.action_array[:, 0].max())) * docking.dt_s  # m per step
-    target_y = float(geometry.target_pose[1])
-    ys = np.arange(target_y - 3.0, target_y, step / 4)  # start distances, 3 m of approach
-    tr = geometry.target_readings
-    w = docking.reward.tracking_weight
-    values = np.zeros(len(ys))
-    for i, y0 in enumerate(ys):
-        path = y0 + step * np.arange(1, int(np.ceil((target_y - y0) / step)) + 1)
-        path = path[path < target_y]  # the docking step itself is not penalized on axis
-        r = geometry.marker_centers(np.stack([0 * path, path, 0 * path], axis=1))
-        pen = w * (np.abs(r[:, 1] - tr[1]) + np.abs(r[:, 3] - tr[3]))
-        values[i] = -np.sum(gamma ** np.arange(len(pen)) * pen)
-    v1 = geometry.marker_centers(np.stack([0 * ys, ys, 0 * ys], axis=1))[:, 1]
-    order = np.argsort(v1)
-    v1, values = v1[order], values[order]
-
-    def potential(obs: np.ndarray) -> np.ndarray:
-        return np.interp(obs[:, -3], v1, values).astype(np.float32)  # newest v1
-
-    return potential
-
-
-class MovingAverage:
-    """Mean of the last `window` values added (fewer until full), O(1) per value read."""
-
-    def __init__(self, window: int) -> None:
-        self.values = np.zeros(window)
-        self.count = 0  # values added so far
-        self._sum = 0.0
-
-    @property
-    def full(self) -> bool:
-        return self.count >= len(self.values)
-
-    @property
-    def mean(self) -> float:
-        return self._sum / min(self.count, len(self.values)) if self.count else float("nan")
-
-    def add(self, values: np.ndarray) -> None:
-        w = len(self.values)
-        for v in np.asarray(values, dtype=float).ravel():
-            slot = self.count % w
-            self._sum += v - self.values[slot]
-            self.values[slot] = v
-            self.count += 1
-            if slot == w - 1:  # once per wrap: recompute, against rounding drift
-                self._sum = float(self.values.sum())
-
-
-class GreedyValidation:
-    """Greedy episodes from fixed random starts, for picking the best snapshot of a phase.
-
-    The starts are drawn once (seeded) from the training start distribution — not the
-    paper90 grid, which stays a held-out test. Readings are perfect.
-    """
-
-    def __init__(self, docking: DockingConfig, n_starts: int, seed, max_episode_steps: int) -> None:
-        rng = np.random.default_rng(seed)
-        low, high = docking.start_low_high()
-        poses = rng.uniform(low, high, size=(n_starts, 3))  # (N, 3) m, m, rad
-        poses[:, 2] = np.degrees(poses[:, 2])  # the env's pose option takes degrees
-        self.poses = poses
-        self.max_episode_steps = max_episode_steps
-        self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking)
-        self.target_y = float(self.venv.geometry.target_pose[1])
-        self._workspace: dict = {}
-
-    def run(self, agent: DoubleDQN, phase: int) -> tuple[float, float]:
-        """(mean return under `phase`'s reward, success rate) of the greedy policy."""
-        venv = self.venv
-        obs, _ = venv.reset(options={"pose": self.poses, "phase": phase})
-        n = len(self.poses)
-        total = np.zeros(n)
-        success = np.zeros(n, dtype=bool)
-        running = np.ones(n, dtype=bool)
-        for _ in range(self.max_episode_steps):
-            obs, reward, terminated, truncated, info = venv.step(
-                agent.act(obs, 0.0, self._workspace)
-            )
-            total += np.where(running, reward, 0.0)
-            done = (terminated | truncated) & running
-            if done.any():
-                pose = info["final_pose"]
-                success |= (
-                    done
-                    & (info["end_kind"] == EndKind.DOCKED)
-                    & (np.abs(pose[:, 0]) < SUCCESS_X_M)
-                    & (np.abs(np.degrees(pose[:, 2])) < SUCCESS_THETA_DEG)
-                )
-                running &= ~done
-                if not running.any():
-                    break
-        return float(total.mean()), float(success.mean())
+def _phase_end_message(
+    phase: int,
+    threshold: float,
+    reached: bool,
+    budget: int,
+    steps: int,
+    moving_average: float,
+    window: int,
+) -> str:
+    """What the log says when a phase ends: the threshold was reached, or the budget ran
+    out (plainly, when there was a threshold to reach)."""
+    if threshold == float("inf"):
+        return (
+            f"phase {phase} ended: its budget of {budget:,} env steps (no return threshold); "
+            f"moving average return {moving_average:.1f}"
+        )
+    if reached:
+        return (
+            f"phase {phase} ended: moving average return {moving_average:.1f} over {window} "
+            f"episodes reached the threshold {threshold:.1f} after {steps:,} env steps"
+        )
+    return (
+        f"phase {phase} ended: step budget of {budget:,} env steps exhausted; moving average "
+        f"return {moving_average:.1f} is BELOW the threshold {threshold:.1f}"
+    )
 
 
 def store_transitions(
@@ -385,15 +304,23 @@ def _train(
     from tqdm.auto import tqdm
 
     n = cfg.num_envs
+    task = docking  # what the result records; training may start from a wider box
+    docking = dataclasses.replace(
+        docking,
+        start_x_m=cfg.start_x_m or docking.start_x_m,
+        start_y_m=cfg.start_y_m or docking.start_y_m,
+        start_theta_deg=cfg.start_theta_deg or docking.start_theta_deg,
+    )
     venv = MowerDockingVectorEnv(
         num_envs=n, max_episode_steps=cfg.max_episode_steps, curriculum_phase=1, config=docking
     )
     geometry = Geometry(docking.geometry)
     target_v = (float(geometry.target_readings[1]), float(geometry.target_readings[3]))
     target_y = float(geometry.target_pose[1])
-    obs_mean, obs_scale = observation_normalization(geometry)
-    potential = approach_potential(docking, dqn_cfg.gamma) if dqn_cfg.potential_shaping else None
-    agent = DoubleDQN(dqn_cfg, docking.action_array, obs_mean, obs_scale, potential)
+    obs_mean, obs_scale = observation_normalization(
+        geometry, u_scale=cfg.observation_u_scale, v_scale=cfg.observation_v_scale
+    )
+    agent = DoubleDQN(dqn_cfg, docking.action_array, obs_mean, obs_scale)
     obs_size = venv.single_observation_space.shape[0]
     buffer = ReplayBuffer(dqn_cfg.buffer_size, obs_size, seed=[dqn_cfg.seed, 2])
     mirror = mirror_permutation(docking.action_array, geometry) if cfg.mirror_augmentation else None
@@ -402,7 +329,7 @@ def _train(
         if cfg.perturb_readings
         else None
     )
-    episodes = _EpisodeLog()
+    episodes = EpisodeLog()
     phases: list[PhaseRecord] = []
     env_steps = 0
     t_start = time.perf_counter()
@@ -415,7 +342,9 @@ def _train(
     )
     random_rng = np.random.default_rng([cfg.seed, 4])
     validation = (
-        GreedyValidation(docking, cfg.validation_starts, [cfg.seed, 5], cfg.max_episode_steps)
+        GreedyValidation(
+            docking, cfg.validation_starts, [cfg.seed, 5], cfg.max_episode_steps, task=task
+        )
         if cfg.select_best_policy
         else None
     )
@@ -430,7 +359,8 @@ def _train(
             buffer.relabel(docking.reward.phase(phase), target_v, docking.reward)
             obs, _ = venv.reset()
         agent_obs = perturb.reset(obs) if perturb is not None else obs
-        threshold = float(cfg.phase_thresholds[phase - 1])
+        threshold = cfg.phase_thresholds[phase - 1]
+        threshold = float("inf") if threshold is None else float(threshold)
         budget = int(cfg.phase_max_env_steps[phase - 1])
         window = MovingAverage(cfg.return_window)
         ep_return = np.zeros(n)
@@ -453,25 +383,7 @@ def _train(
             phase_steps += n
             if done.any():
                 finished = ep_return[done]
-                pose = info["final_pose"][done]  # (M, 3)
-                ends = info["end_kind"][done]
-                x_err, theta_err = pose[:, 0], np.degrees(pose[:, 2])
-                success = (
-                    (ends == EndKind.DOCKED)
-                    & (np.abs(x_err) < SUCCESS_X_M)
-                    & (np.abs(theta_err) < SUCCESS_THETA_DEG)
-                )
-                episodes.add(
-                    phase=np.full(len(finished), phase),
-                    global_step=np.full(len(finished), env_steps),
-                    episode_return=finished.copy(),
-                    episode_length=info["episode_steps"][done],
-                    end_kind=ends,
-                    success=success.astype(int),
-                    x_error_cm=100.0 * x_err,
-                    y_error_cm=100.0 * (pose[:, 1] - target_y),
-                    theta_error_deg=theta_err,
-                )
+                episodes.add_finished(info, done, finished, phase, env_steps, target_y)
                 window.add(finished)
                 phase_episodes += len(finished)
                 ep_return[done] = 0.0
@@ -495,14 +407,13 @@ def _train(
                 and len(buffer) >= dqn_cfg.learning_starts
                 and (phase_steps // n) % cfg.validation_every == 0
             ):
-                mean_return, success = validation.run(agent, phase)
-                if best is None or mean_return > best["validation_return"]:
+                figures = validation.run(agent, phase)
+                if best is None or figures["score"] > best["score"]:
                     best = {
                         "phase": phase,
                         "env_steps": env_steps,
                         "updates": agent.n_updates,
-                        "validation_return": mean_return,
-                        "validation_success_rate": success,
+                        **figures,
                     }
                     best_state = {k: v.clone() for k, v in agent.online.state_dict().items()}
             if window.full:
@@ -515,24 +426,16 @@ def _train(
             bar.update(n)
         if window.count and not window.full:
             moving_average = window.mean
-        if reached:
-            message = (
-                f"phase {phase} ended: moving average return {moving_average:.1f} over "
-                f"{cfg.return_window} episodes reached the threshold {threshold:.1f} after "
-                f"{phase_steps:,} env steps"
-            )
-        else:
-            message = (
-                f"phase {phase} ended: step budget of {budget:,} env steps exhausted; moving "
-                f"average return {moving_average:.1f} is BELOW the threshold {threshold:.1f}"
-            )
+        message = _phase_end_message(
+            phase, threshold, reached, budget, phase_steps, moving_average, cfg.return_window
+        )
         log.info(message)
         if progress:
             bar.write(message)
         phases.append(
             PhaseRecord(
                 phase=phase,
-                threshold=threshold,
+                threshold=cfg.phase_thresholds[phase - 1],
                 env_steps=phase_steps,
                 episodes=phase_episodes,
                 updates=agent.n_updates - updates_before,
@@ -543,14 +446,15 @@ def _train(
             )
         )
         if log_csv is not None:
-            _write_episode_csv(Path(log_csv), episodes.columns())
+            write_episode_csv(Path(log_csv), episodes.columns())
     bar.close()
     if best_state is not None:
         agent.online.load_state_dict(best_state)
         message = (
-            f"kept the greedy snapshot after {best['env_steps']:,} env steps (validation "
-            f"return {best['validation_return']:.1f}, success "
-            f"{best['validation_success_rate']:.1%} on {cfg.validation_starts} random starts)"
+            f"kept the greedy snapshot after {best['env_steps']:,} env steps: on "
+            f"{cfg.validation_starts} random starts {best['success_rate']:.1%} docked, mean "
+            f"offsets {best['mae_x_cm']:.2f} cm, {best['mae_theta_deg']:.2f}°, return "
+            f"{best['return']:.1f}"
         )
         log.info(message)
         if progress:
@@ -558,7 +462,7 @@ def _train(
     return CurriculumResult(
         agent=agent,
         config=cfg,
-        docking_config=docking,
+        docking_config=task,
         phases=phases,
         episodes=episodes.columns(),
         wall_s=time.perf_counter() - t_start,
@@ -566,45 +470,3 @@ def _train(
         updates=agent.n_updates,
         selected=best,
     )
-
-
-def plot_training_curves(
-    episodes: dict[str, np.ndarray] | str | os.PathLike,
-    path: str | os.PathLike,
-    window: int = 1000,
-    thresholds: tuple[float, ...] | None = None,
-) -> Path:
-    """Fig. 4: one panel per phase, episode return and its moving average, into a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    if not isinstance(episodes, dict):
-        episodes = read_episode_log(episodes)
-    phase = np.asarray(episodes["phase"]).astype(int)
-    returns = np.asarray(episodes["episode_return"], dtype=float)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
-    for k, ax in enumerate(axes.flat, start=1):
-        r = returns[phase == k]
-        ax.set_title(f"phase {k} (reward $r^{k}$)")
-        ax.set_xlabel("episode in phase")
-        ax.set_ylabel("episode return")
-        if len(r) == 0:
-            ax.text(0.5, 0.5, "not reached", ha="center", va="center", transform=ax.transAxes)
-            continue
-        idx = np.arange(len(r))
-        ax.plot(idx, r, ".", ms=1, alpha=0.25, color="tab:blue", label="episode")
-        w = max(1, min(window, len(r)))
-        avg = np.convolve(r, np.ones(w) / w, mode="valid")
-        ax.plot(idx[w - 1 :], avg, color="tab:red", lw=1.5, label=f"moving average ({w})")
-        if thresholds is not None and k <= len(thresholds):
-            ax.axhline(thresholds[k - 1], color="k", ls="--", lw=1, label="threshold")
-        lo, hi = np.percentile(r, [1, 100])
-        ax.set_ylim(lo - 0.05 * (hi - lo + 1), hi + 0.05 * (hi - lo + 1))
-        ax.legend(loc="lower right", fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path

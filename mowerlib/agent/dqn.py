@@ -43,9 +43,6 @@ class DQNConfig:
     """gradient-norm clipping of each update"""
     reward_scale: float = 0.01
     """rewards are multiplied by this inside the learner (see the module doc)"""
-    potential_shaping: bool = False
-    """learn with r + γΦ(s') − Φ(s), Φ the return of a straight full-speed approach from the
-    observed distance (policy-invariant, Ng et al. 1999; see `approach_potential`)"""
     buffer_size: int = 1_000_000
     """replay buffer capacity, transitions"""
     learning_starts: int = 20_000
@@ -54,7 +51,7 @@ class DQNConfig:
     """update steps per vector-env step (the replay ratio is this × batch_size / num_envs)"""
     epsilon_start: float = 1.0
     """ε of the ε-greedy behaviour policy at the first step"""
-    epsilon_end: float = 0.02
+    epsilon_end: float = 0.005
     """ε after the decay"""
     epsilon_decay_steps: int = 1_000_000
     """env steps (summed over sub-envs) of the linear decay from epsilon_start to epsilon_end"""
@@ -107,10 +104,8 @@ class DoubleDQN:
         action_table: np.ndarray,
         obs_mean: np.ndarray,
         obs_scale: np.ndarray,
-        potential=None,
     ) -> None:
         self.config = config
-        self.potential = potential  # obs (B, 12) → Φ (B,) in env reward units, or None
         with torch.random.fork_rng(devices=[]):  # seeded init, global RNG state untouched
             torch.manual_seed(config.seed)
             self.online = QNetwork(action_table, obs_mean, obs_scale)
@@ -152,11 +147,7 @@ class DoubleDQN:
         cfg = self.config
         obs = torch.from_numpy(batch.obs)
         action = torch.from_numpy(batch.action)
-        reward = batch.reward
-        if self.potential is not None:  # shaping: terminal states have Φ = 0
-            phi_next = (1.0 - batch.terminated) * self.potential(batch.next_obs)
-            reward = reward + cfg.gamma * phi_next - self.potential(batch.obs)
-        reward = torch.from_numpy(np.asarray(reward, dtype=np.float32)) * cfg.reward_scale
+        reward = torch.from_numpy(batch.reward) * cfg.reward_scale
         next_obs = torch.from_numpy(batch.next_obs)
         terminated = torch.from_numpy(batch.terminated)
 

@@ -42,18 +42,30 @@ def normalized_action_table(actions: np.ndarray) -> np.ndarray:
 
 
 def observation_normalization(
-    geometry, history_length: int = 3, n_poses: int = 4096, seed: int = 0
+    geometry,
+    history_length: int = 3,
+    n_poses: int = 4096,
+    seed: int = 0,
+    u_scale: float | None = None,
+    v_scale: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(mean, scale), each (12,): the target reading tiled, and the per-coordinate standard
     deviation of readings over poses drawn from the task envelope (X ∈ ±0.25 m,
-    Y ∈ [−0.25, 1] m, θ ∈ ±35°). Deterministic given `seed`."""
+    Y ∈ [−0.25, 1] m, θ ∈ ±35°); `u_scale`, `v_scale` replace the scale of the u (v)
+    coordinates (a smaller one magnifies the readings near the target). Deterministic given
+    `seed`."""
     rng = np.random.default_rng(seed)
     low = np.array([-0.25, -0.25, np.radians(-35.0)])
     high = np.array([0.25, 1.0, np.radians(35.0)])
     readings = geometry.marker_centers(rng.uniform(low, high, size=(n_poses, 3)))  # (P, 4)
     readings = readings[np.isfinite(readings).all(axis=1)]
     mean = np.tile(np.asarray(geometry.target_readings, dtype=float), history_length)
-    scale = np.tile(readings.std(axis=0), history_length)
+    per_reading = readings.std(axis=0)  # (4,): u1, v1, u2, v2
+    if u_scale is not None:
+        per_reading[[0, 2]] = u_scale
+    if v_scale is not None:
+        per_reading[[1, 3]] = v_scale
+    scale = np.tile(per_reading, history_length)
     return mean, np.maximum(scale, 1e-3)
 
 

@@ -1,0 +1,184 @@
+"""Training logs: the per-episode CSV, the moving average that ends a phase, and Fig. 4."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+import numpy as np
+
+from mowerlib.sim import EndKind
+
+__all__ = [
+    "EPISODE_LOG_COLUMNS",
+    "EpisodeLog",
+    "MovingAverage",
+    "SUCCESS_THETA_DEG",
+    "SUCCESS_X_M",
+    "plot_training_curves",
+    "read_episode_log",
+    "write_episode_csv",
+]
+
+SUCCESS_X_M = 0.04  # the paper's success: |X| < 4 cm at the stop ...
+SUCCESS_THETA_DEG = 7.0  # ... and |θ| < 7°
+
+EPISODE_LOG_COLUMNS = (
+    "phase",
+    "global_step",
+    "episode_return",
+    "episode_length",
+    "end_kind",
+    "success",
+    "x_error_cm",
+    "y_error_cm",
+    "theta_error_deg",
+)
+
+
+class EpisodeLog:
+    """Collects finished episodes as arrays (cheap per step), exposes them by column."""
+
+    def __init__(self) -> None:
+        self._chunks: list[dict[str, np.ndarray]] = []
+
+    def add(self, **columns: np.ndarray) -> None:
+        self._chunks.append(columns)
+
+    def add_finished(
+        self,
+        info: dict,
+        done: np.ndarray,
+        returns: np.ndarray,
+        phase: int,
+        env_steps: int,
+        target_y: float,
+    ) -> None:
+        """Log the episodes that ended in this vector step (rows `done`)."""
+        pose = info["final_pose"][done]  # (M, 3)
+        ends = info["end_kind"][done]
+        x_err, theta_err = pose[:, 0], np.degrees(pose[:, 2])
+        success = (
+            (ends == EndKind.DOCKED)
+            & (np.abs(x_err) < SUCCESS_X_M)
+            & (np.abs(theta_err) < SUCCESS_THETA_DEG)
+        )
+        self.add(
+            phase=np.full(len(returns), phase),
+            global_step=np.full(len(returns), env_steps),
+            episode_return=returns.copy(),
+            episode_length=info["episode_steps"][done],
+            end_kind=ends,
+            success=success.astype(int),
+            x_error_cm=100.0 * x_err,
+            y_error_cm=100.0 * (pose[:, 1] - target_y),
+            theta_error_deg=theta_err,
+        )
+
+    def columns(self) -> dict[str, np.ndarray]:
+        if not self._chunks:
+            return {name: np.zeros(0) for name in EPISODE_LOG_COLUMNS}
+        return {
+            name: np.concatenate([c[name] for c in self._chunks]) for name in EPISODE_LOG_COLUMNS
+        }
+
+
+def write_episode_csv(path: Path, episodes: dict[str, np.ndarray]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    n = len(episodes["phase"])
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(EPISODE_LOG_COLUMNS)
+        for i in range(n):
+            writer.writerow(
+                [
+                    int(episodes["phase"][i]),
+                    int(episodes["global_step"][i]),
+                    f"{episodes['episode_return'][i]:.4f}",
+                    int(episodes["episode_length"][i]),
+                    int(episodes["end_kind"][i]),
+                    int(episodes["success"][i]),
+                    f"{episodes['x_error_cm'][i]:.4f}",
+                    f"{episodes['y_error_cm'][i]:.4f}",
+                    f"{episodes['theta_error_deg'][i]:.4f}",
+                ]
+            )
+    os.replace(tmp, path)
+    return path
+
+
+def read_episode_log(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The per-episode CSV back as column → array."""
+    data = np.genfromtxt(path, delimiter=",", names=True, dtype=float, ndmin=1)
+    return {name: np.asarray(data[name]) for name in EPISODE_LOG_COLUMNS}
+
+
+class MovingAverage:
+    """Mean of the last `window` values added (fewer until full), O(1) per value read."""
+
+    def __init__(self, window: int) -> None:
+        self.values = np.zeros(window)
+        self.count = 0  # values added so far
+        self._sum = 0.0
+
+    @property
+    def full(self) -> bool:
+        return self.count >= len(self.values)
+
+    @property
+    def mean(self) -> float:
+        return self._sum / min(self.count, len(self.values)) if self.count else float("nan")
+
+    def add(self, values: np.ndarray) -> None:
+        w = len(self.values)
+        for v in np.asarray(values, dtype=float).ravel():
+            slot = self.count % w
+            self._sum += v - self.values[slot]
+            self.values[slot] = v
+            self.count += 1
+            if slot == w - 1:  # once per wrap: recompute, against rounding drift
+                self._sum = float(self.values.sum())
+
+
+def plot_training_curves(
+    episodes: dict[str, np.ndarray] | str | os.PathLike,
+    path: str | os.PathLike,
+    window: int = 1000,
+    thresholds: tuple[float, ...] | None = None,
+) -> Path:
+    """Fig. 4: one panel per phase, episode return and its moving average, into a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    if not isinstance(episodes, dict):
+        episodes = read_episode_log(episodes)
+    phase = np.asarray(episodes["phase"]).astype(int)
+    returns = np.asarray(episodes["episode_return"], dtype=float)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    for k, ax in enumerate(axes.flat, start=1):
+        r = returns[phase == k]
+        ax.set_title(f"phase {k} (reward $r^{k}$)")
+        ax.set_xlabel("episode in phase")
+        ax.set_ylabel("episode return")
+        if len(r) == 0:
+            ax.text(0.5, 0.5, "not reached", ha="center", va="center", transform=ax.transAxes)
+            continue
+        idx = np.arange(len(r))
+        ax.plot(idx, r, ".", ms=1, alpha=0.25, color="tab:blue", label="episode")
+        w = max(1, min(window, len(r)))
+        avg = np.convolve(r, np.ones(w) / w, mode="valid")
+        ax.plot(idx[w - 1 :], avg, color="tab:red", lw=1.5, label=f"moving average ({w})")
+        if thresholds is not None and k <= len(thresholds) and thresholds[k - 1] is not None:
+            ax.axhline(thresholds[k - 1], color="k", ls="--", lw=1, label="threshold")
+        lo, hi = np.percentile(r, [1, 100])
+        ax.set_ylim(lo - 0.05 * (hi - lo + 1), hi + 0.05 * (hi - lo + 1))
+        ax.legend(loc="lower right", fontsize=8)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

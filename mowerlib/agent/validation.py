@@ -1,0 +1,87 @@
+"""Greedy validation on fixed random starts: how the best snapshot of the final phase is picked."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mowerlib.agent.dqn import DoubleDQN
+from mowerlib.agent.logs import SUCCESS_THETA_DEG, SUCCESS_X_M
+from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
+
+__all__ = ["GreedyValidation", "PRECISE_X_CM", "PRECISE_THETA_DEG"]
+
+PRECISE_X_CM = 2.0  # the issue's accuracy aims for the largest offsets: |X| ≤ 2 cm ...
+PRECISE_THETA_DEG = 3.0  # ... and |θ| ≤ 3°
+
+
+class GreedyValidation:
+    """Greedy episodes from fixed random starts, for picking the best snapshot of a phase.
+
+    The starts are drawn once (seeded) from the training start distribution (`docking`'s),
+    which by default is wider than the task's (`task`'s, the paper's box): the docking rate
+    counts every start, edges included, while the precision figures count the starts inside
+    the task's box. Not the paper90 grid, which stays a held-out test. Readings are perfect.
+    """
+
+    def __init__(
+        self,
+        docking: DockingConfig,
+        n_starts: int,
+        seed,
+        max_episode_steps: int,
+        task: DockingConfig | None = None,
+    ) -> None:
+        rng = np.random.default_rng(seed)
+        low, high = docking.start_low_high()
+        poses = rng.uniform(low, high, size=(n_starts, 3))  # (N, 3) m, m, rad
+        task_low, task_high = (task or docking).start_low_high()
+        self.in_task = np.all((poses >= task_low) & (poses <= task_high), axis=1)  # (N,)
+        poses[:, 2] = np.degrees(poses[:, 2])  # the env's pose option takes degrees
+        self.poses = poses
+        self.max_episode_steps = max_episode_steps
+        self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking)
+        self.target_y = float(self.venv.geometry.target_pose[1])
+        self._workspace: dict = {}
+
+    def run(self, agent: DoubleDQN, phase: int) -> dict:
+        """The greedy policy's figures: `return` (mean, under `phase`'s reward) and
+        `success_rate` (docked with |X| < 4 cm, |θ| < 7°) over every start; over the starts
+        inside the task's box, `precise_rate` (docked with |X| < 2 cm, |θ| < 3°), `mae_x_cm`
+        and `mae_theta_deg`; and `score`, the selection key: success rate, then precise
+        rate, then the smallest mean offsets in units of the accuracy aims (0.5 cm, 1°). The
+        paper's stated goal is to minimize the X and θ offsets at the stop; inside the
+        reward's bonus zone (|u1|, |u2| < c1: up to ~1.7 cm and ~2° together) the return no
+        longer tells."""
+        venv = self.venv
+        obs, _ = venv.reset(options={"pose": self.poses, "phase": phase})
+        n = len(self.poses)
+        total = np.zeros(n)
+        final = np.zeros((n, 3))
+        docked = np.zeros(n, dtype=bool)
+        running = np.ones(n, dtype=bool)
+        for _ in range(self.max_episode_steps):
+            obs, reward, terminated, truncated, info = venv.step(
+                agent.act(obs, 0.0, self._workspace)
+            )
+            total += np.where(running, reward, 0.0)
+            done = (terminated | truncated) & running
+            if done.any():
+                final[done] = info["final_pose"][done]
+                docked |= done & (info["end_kind"] == EndKind.DOCKED)
+                running &= ~done
+                if not running.any():
+                    break
+        x_cm, theta_deg = 100.0 * np.abs(final[:, 0]), np.abs(np.degrees(final[:, 2]))
+        success = docked & (x_cm < 100 * SUCCESS_X_M) & (theta_deg < SUCCESS_THETA_DEG)
+        precise = success & (x_cm < PRECISE_X_CM) & (theta_deg < PRECISE_THETA_DEG)
+        inside = self.in_task
+        figures = {
+            "return": float(total.mean()),
+            "success_rate": float(success.mean()),
+            "precise_rate": float(precise[inside].mean()),
+            "mae_x_cm": float(x_cm[inside].mean()),
+            "mae_theta_deg": float(theta_deg[inside].mean()),
+        }
+        offsets = 0.5 * (figures["mae_x_cm"] / 0.5 + figures["mae_theta_deg"] / 1.0)
+        figures["score"] = (figures["success_rate"], figures["precise_rate"], -offsets)
+        return figures

@@ -138,3 +138,16 @@ def test_onnx_runtime_picks_the_same_actions_on_1000_random_observations(tmp_pat
     assert q_onnx.shape == (1000, 21)
     np.testing.assert_array_equal(q_onnx.argmax(axis=1), policy.act(obs))
     np.testing.assert_allclose(q_onnx, policy.q_values(obs), rtol=1e-5, atol=1e-5)
+
+
+def test_training_config_with_defaults_round_trips(tmp_path):
+    from mowerlib.agent import CurriculumConfig
+
+    policy = _policy()
+    policy.training_config = CurriculumConfig()
+    policy.save(tmp_path / "a.pt")
+    loaded = Policy.load(tmp_path / "a.pt")
+    cfg = loaded.training_config
+    assert cfg["phase_thresholds"] == [-260.0, -130.0, -150.0, None]
+    assert cfg["dqn"]["gamma"] == 0.99 and cfg["perturbation"]["noise_std"] == 0.005
+    assert cfg["start_theta_deg"] == [-40.0, 40.0]

@@ -137,7 +137,7 @@ def test_perturbed_readings_change_what_the_agent_sees_not_the_env():
     noisy_cfg = tiny(
         **base,
         perturb_readings=True,
-        perturbation=PerturbationConfig(noise_std=0.01, drop_probability=0.2),
+        perturbation=PerturbationConfig(noise_px=1.6, drop_probability=0.2),
     )
     noisy = train_curriculum(noisy_cfg, progress=False)
     clean = train_curriculum(tiny(**base), progress=False)
@@ -221,5 +221,23 @@ def test_greedy_validation_figures_match_single_env_rollouts():
     precise = (ok & (x_cm < 2) & (th < 3))[inside]
     assert figures["precise_rate"] == pytest.approx(precise.mean())
     offsets = 0.5 * (x_cm[inside].mean() / 0.5 + th[inside].mean())
-    assert figures["score"] == pytest.approx((ok.mean(), precise.mean(), -offsets))
+    assert figures["offsets"] == pytest.approx(offsets)
     assert 0 < ok.mean() < 1  # the straight policy docks some starts, not all
+
+
+def test_select_snapshot_uses_tolerances_then_offsets():
+    from mowerlib.agent.validation import select_snapshot
+
+    def f(success, precise, offsets):
+        return {"success_rate": success, "precise_rate": precise, "offsets": offsets}
+
+    figures = [
+        f(1.000, 0.95, 0.40),  # docks everything but is less often precise
+        f(0.997, 1.00, 0.90),  # within the docking tolerance, always precise, coarser
+        f(0.996, 0.995, 0.50),  # within both tolerances and the smallest offsets: chosen
+        f(0.990, 1.00, 0.10),  # docks too few starts, however precise
+    ]
+    assert select_snapshot(figures) == 2
+    assert select_snapshot(figures[:1]) == 0
+    with pytest.raises(ValueError, match="no snapshots"):
+        select_snapshot([])

@@ -124,7 +124,7 @@ def test_relabelling_yields_the_new_phases_rewards(old, new):
 def test_perturbed_transitions_store_noisy_obs_but_the_true_next_reading():
     venv = MowerDockingVectorEnv(num_envs=8, max_episode_steps=5)
     obs, _ = venv.reset(seed=0)
-    perturb = ReadingPerturbation(PerturbationConfig(noise_std=0.02), 8, seed=0)
+    perturb = ReadingPerturbation(PerturbationConfig(noise_px=3.2), 8, seed=0)  # 0.02 in u
     agent_obs = perturb.reset(obs)
     buf = ReplayBuffer(100, seed=0)
     for _ in range(5):
@@ -139,17 +139,19 @@ def test_perturbed_transitions_store_noisy_obs_but_the_true_next_reading():
     assert n == 40
     np.testing.assert_allclose(buf.next_reading[32:40], true_next[:, -4:], atol=1e-6)
     noise = buf.next_obs[:n, -4:] - buf.next_reading[:n]
-    assert 0.015 < noise.std() < 0.025  # the agent saw noisy readings
+    assert 0.015 < noise[:, 0].std() < 0.025  # the agent saw noisy readings: 3.2 px in u ...
+    assert 0.028 < noise[:, 1].std() < 0.043  # ... and in v (2/180 per px rather than 2/320)
     np.testing.assert_allclose(buf.reward[32:40], reward, rtol=1e-6)  # the env's reward
 
 
 def test_perturbed_readings_add_noise_and_hold_dropped_markers():
-    cfg = PerturbationConfig(noise_std=0.01, drop_probability=0.3)
+    cfg = PerturbationConfig(noise_px=1.6, drop_probability=0.3)  # σ 0.01 in u, 0.0178 in v
     p = ReadingPerturbation(cfg, num_envs=2000, seed=0)
     base = np.tile(np.array([0.1, 0.5, -0.1, 0.1], np.float32), (2000, 3))
     first = p.reset(base)
     np.testing.assert_array_equal(first[:, :4], first[:, 8:])  # history filled with one reading
-    assert 0.008 < np.std(first[:, 8] - 0.1) < 0.012
+    assert 0.008 < np.std(first[:, 8] - 0.1) < 0.012  # u: 1.6 px · 2/320
+    assert 0.015 < np.std(first[:, 9] - 0.5) < 0.021  # v: 1.6 px · 2/180
     moved = base + 0.2
     out = p.step(moved)
     held = np.isclose(out[:, 8], first[:, 8])  # the stop button's reading was held

@@ -49,7 +49,7 @@ from mowerlib.agent.logs import (
 from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import PerturbationConfig, ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
-from mowerlib.agent.validation import GreedyValidation
+from mowerlib.agent.validation import GreedyValidation, select_snapshot
 from mowerlib.geometry import Geometry
 from mowerlib.sim import DockingConfig, MowerDockingVectorEnv
 
@@ -124,9 +124,8 @@ class CurriculumConfig:
     select_best_policy: bool = True
     """keep the final phase's best greedy snapshot as the result, rather than the weights of
     its last update: the greedy policy of a DQN jitters from one update to the next, and
-    this picks a good moment, as the paper's return threshold does. Best = most validation
-    starts docked within the paper's limits (|X| < 4 cm, |θ| < 7°), then the most within
-    2 cm and 3°, then the smallest mean final offsets (see `GreedyValidation.run`)"""
+    this picks a good moment, as the paper's return threshold does (see `select_snapshot`
+    for what "best" means)"""
     validation_starts: int = 1024
     """random start poses (fixed, seeded, from the training distribution; about a third fall
     in the task's box) of the validation"""
@@ -325,7 +324,12 @@ def _train(
     buffer = ReplayBuffer(dqn_cfg.buffer_size, obs_size, seed=[dqn_cfg.seed, 2])
     mirror = mirror_permutation(docking.action_array, geometry) if cfg.mirror_augmentation else None
     perturb = (
-        ReadingPerturbation(cfg.perturbation, n, seed=[cfg.seed, 3])
+        ReadingPerturbation(
+            cfg.perturbation,
+            n,
+            seed=[cfg.seed, 3],
+            image_size=(docking.geometry.image_width, docking.geometry.image_height),
+        )
         if cfg.perturb_readings
         else None
     )
@@ -348,8 +352,7 @@ def _train(
         if cfg.select_best_policy
         else None
     )
-    best: dict | None = None
-    best_state: dict | None = None
+    snapshots: list[tuple[dict, dict]] = []  # (validation figures, weights) of the last phase
     obs, _ = venv.reset(seed=cfg.seed)
     for phase in range(1, n_phases + 1):
         t_phase = time.perf_counter()
@@ -408,14 +411,9 @@ def _train(
                 and (phase_steps // n) % cfg.validation_every == 0
             ):
                 figures = validation.run(agent, phase)
-                if best is None or figures["score"] > best["score"]:
-                    best = {
-                        "phase": phase,
-                        "env_steps": env_steps,
-                        "updates": agent.n_updates,
-                        **figures,
-                    }
-                    best_state = {k: v.clone() for k, v in agent.online.state_dict().items()}
+                figures.update(phase=phase, env_steps=env_steps, updates=agent.n_updates)
+                state = {k: v.clone() for k, v in agent.online.state_dict().items()}
+                snapshots.append((figures, state))  # ~10 kB each
             if window.full:
                 moving_average = window.mean
                 if moving_average >= threshold:
@@ -448,13 +446,15 @@ def _train(
         if log_csv is not None:
             write_episode_csv(Path(log_csv), episodes.columns())
     bar.close()
-    if best_state is not None:
+    best = None
+    if snapshots:
+        best, best_state = snapshots[select_snapshot([f for f, _ in snapshots])]
         agent.online.load_state_dict(best_state)
         message = (
             f"kept the greedy snapshot after {best['env_steps']:,} env steps: on "
-            f"{cfg.validation_starts} random starts {best['success_rate']:.1%} docked, mean "
-            f"offsets {best['mae_x_cm']:.2f} cm, {best['mae_theta_deg']:.2f}°, return "
-            f"{best['return']:.1f}"
+            f"{cfg.validation_starts} random starts {best['success_rate']:.1%} docked; in the "
+            f"task's box {best['precise_rate']:.1%} within 2 cm and 3°, mean offsets "
+            f"{best['mae_x_cm']:.2f} cm, {best['mae_theta_deg']:.2f}°"
         )
         log.info(message)
         if progress:

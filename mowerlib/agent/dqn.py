@@ -30,9 +30,10 @@ class DQNConfig:
     """the discount factor γ"""
     learning_rate: float = 1e-3
     """Adam's learning rate"""
-    final_learning_rate: float = 1e-3
+    final_learning_rate: float = 1e-4
     """the learning rate reached at the end of the final curriculum phase's budget, decayed
-    linearly from `learning_rate` over that phase (equal: no decay)"""
+    linearly from `learning_rate` over that phase (equal: no decay); the decay settles the
+    policy that the final phase's snapshot selection picks from"""
     batch_size: int = 512
     """transitions per update step"""
     tau: float = 0.005

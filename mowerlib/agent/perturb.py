@@ -20,31 +20,46 @@ HISTORY_LENGTH = 3
 
 @dataclass(frozen=True)
 class PerturbationConfig:
-    """Noise added to each reading the agent sees (the reward keeps the true reading)."""
+    """Noise added to each reading the agent sees (the reward keeps the true reading).
 
-    noise_std: float = 0.005
-    """standard deviation of the Gaussian noise on each normalized coordinate (0.005 ≈ 0.8 px
-    horizontally at 320 px)"""
-    drop_probability: float = 0.05
+    Defaults: the field-style detector's measured errors (notebook 01, field test set):
+    center error median 0.35 px, p95 1.0 px (a per-axis σ of ~0.4 px), miss rate 0.8 %.
+    """
+
+    noise_px: float = 0.4
+    """standard deviation of the Gaussian noise on each box-center coordinate, in pixels of
+    the rendered image (converted with the image size: u by 2/W, v by 2/H per pixel)"""
+    drop_probability: float = 0.01
     """chance per marker and step that the detection is missing (its last reading is held)"""
 
     def __post_init__(self) -> None:
-        if not self.noise_std >= 0:
-            raise ValueError(f"noise_std must be ≥ 0, got {self.noise_std!r}")
+        if not self.noise_px >= 0:
+            raise ValueError(f"noise_px must be ≥ 0, got {self.noise_px!r}")
         if not 0 <= self.drop_probability < 1:
             raise ValueError(f"drop_probability must be in [0, 1), got {self.drop_probability!r}")
 
 
 class ReadingPerturbation:
-    """The perturbed observation history of N sub-envs."""
+    """The perturbed observation history of N sub-envs.
 
-    def __init__(self, config: PerturbationConfig, num_envs: int, seed=0) -> None:
+    `image_size` (W, H) px converts the noise to normalized units (a pixel is 2/W of u).
+    """
+
+    def __init__(
+        self,
+        config: PerturbationConfig,
+        num_envs: int,
+        seed=0,
+        image_size: tuple[int, int] = (320, 180),
+    ) -> None:
         self.config = config
         self.rng = np.random.default_rng(seed)
+        w, h = image_size
+        self.noise_std = config.noise_px * np.array([2 / w, 2 / h, 2 / w, 2 / h])  # (4,)
         self.history = np.zeros((num_envs, READING_SIZE * HISTORY_LENGTH), dtype=np.float32)
 
     def _noisy(self, readings: np.ndarray) -> np.ndarray:
-        noise = self.rng.normal(0.0, self.config.noise_std, size=readings.shape)
+        noise = self.rng.normal(0.0, 1.0, size=readings.shape) * self.noise_std  # (M, 4)
         return np.clip(readings + noise, -1.0, 1.0).astype(np.float32)
 
     def reset(self, obs: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:

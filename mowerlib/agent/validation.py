@@ -8,10 +8,12 @@ from mowerlib.agent.dqn import DoubleDQN
 from mowerlib.agent.logs import SUCCESS_THETA_DEG, SUCCESS_X_M
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
-__all__ = ["GreedyValidation", "PRECISE_X_CM", "PRECISE_THETA_DEG"]
+__all__ = ["GreedyValidation", "select_snapshot", "PRECISE_X_CM", "PRECISE_THETA_DEG"]
 
 PRECISE_X_CM = 2.0  # the issue's accuracy aims for the largest offsets: |X| ≤ 2 cm ...
 PRECISE_THETA_DEG = 3.0  # ... and |θ| ≤ 3°
+SUCCESS_TOLERANCE = 0.005  # docking rates this close to the best count as equal (5 in 1024)
+PRECISE_TOLERANCE = 0.01  # the same for the rate within 2 cm and 3°
 
 
 class GreedyValidation:
@@ -47,11 +49,11 @@ class GreedyValidation:
         """The greedy policy's figures: `return` (mean, under `phase`'s reward) and
         `success_rate` (docked with |X| < 4 cm, |θ| < 7°) over every start; over the starts
         inside the task's box, `precise_rate` (docked with |X| < 2 cm, |θ| < 3°), `mae_x_cm`
-        and `mae_theta_deg`; and `score`, the selection key: success rate, then precise
-        rate, then the smallest mean offsets in units of the accuracy aims (0.5 cm, 1°). The
-        paper's stated goal is to minimize the X and θ offsets at the stop; inside the
-        reward's bonus zone (|u1|, |u2| < c1: up to ~1.7 cm and ~2° together) the return no
-        longer tells."""
+        and `mae_theta_deg`; and `offsets`, their mean in units of the accuracy aims
+        (0.5 cm, 1°). These, not the return, pick the snapshot (`select_snapshot`): the
+        paper's stated goal is to minimize the X and θ offsets at the stop, and inside the
+        reward's bonus zone (|u1|, |u2| < c1, which admits e.g. 1.8 cm with 3.3° together)
+        the return no longer tells."""
         venv = self.venv
         obs, _ = venv.reset(options={"pose": self.poses, "phase": phase})
         n = len(self.poses)
@@ -82,6 +84,25 @@ class GreedyValidation:
             "mae_x_cm": float(x_cm[inside].mean()),
             "mae_theta_deg": float(theta_deg[inside].mean()),
         }
-        offsets = 0.5 * (figures["mae_x_cm"] / 0.5 + figures["mae_theta_deg"] / 1.0)
-        figures["score"] = (figures["success_rate"], figures["precise_rate"], -offsets)
+        figures["offsets"] = 0.5 * (figures["mae_x_cm"] / 0.5 + figures["mae_theta_deg"] / 1.0)
         return figures
+
+
+def select_snapshot(figures: list[dict]) -> int:
+    """The index of the best of several validated snapshots.
+
+    Among the snapshots that dock nearly as many starts as the best one (within
+    `SUCCESS_TOLERANCE`), keep those nearly as often within 2 cm and 3° in the task's box as
+    the best of them (within `PRECISE_TOLERANCE`), and pick the smallest mean offsets (in
+    units of the aims, 0.5 cm and 1°). Tolerances rather than a strict order: one start more
+    or less docked is noise, and should not outweigh a policy that is precise everywhere.
+    """
+    if not figures:
+        raise ValueError("no snapshots to select from")
+    success = np.array([f["success_rate"] for f in figures])
+    precise = np.array([f["precise_rate"] for f in figures])
+    offsets = np.array([f["offsets"] for f in figures])
+    ok = success >= success.max() - SUCCESS_TOLERANCE
+    ok &= precise >= precise[ok].max() - PRECISE_TOLERANCE
+    candidates = np.flatnonzero(ok)
+    return int(candidates[np.argmin(offsets[candidates])])

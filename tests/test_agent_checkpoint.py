@@ -149,5 +149,5 @@ def test_training_config_with_defaults_round_trips(tmp_path):
     loaded = Policy.load(tmp_path / "a.pt")
     cfg = loaded.training_config
     assert cfg["phase_thresholds"] == [-260.0, -130.0, -150.0, None]
-    assert cfg["dqn"]["gamma"] == 0.99 and cfg["perturbation"]["noise_std"] == 0.005
+    assert cfg["dqn"]["gamma"] == 0.99 and cfg["perturbation"]["noise_px"] == 0.4
     assert cfg["start_theta_deg"] == [-40.0, 40.0]

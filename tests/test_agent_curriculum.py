@@ -218,8 +218,9 @@ def test_greedy_validation_figures_match_single_env_rollouts():
     assert figures["success_rate"] == pytest.approx(ok.mean())
     assert figures["mae_x_cm"] == pytest.approx(x_cm[inside].mean(), rel=1e-9)  # task's box
     assert figures["mae_theta_deg"] == pytest.approx(th[inside].mean(), rel=1e-9)
-    precise = (ok & (x_cm < 2) & (th < 3))[inside]
-    assert figures["precise_rate"] == pytest.approx(precise.mean())
+    precise = ok & (x_cm < 2) & (th < 3)
+    assert figures["precise_rate"] == pytest.approx(precise[inside].mean())
+    assert figures["precise_rate_all"] == pytest.approx(precise.mean())
     offsets = 0.5 * (x_cm[inside].mean() / 0.5 + th[inside].mean())
     assert figures["offsets"] == pytest.approx(offsets)
     assert 0 < ok.mean() < 1  # the straight policy docks some starts, not all
@@ -229,7 +230,7 @@ def test_select_snapshot_uses_tolerances_then_offsets():
     from mowerlib.agent.validation import select_snapshot
 
     def f(success, precise, offsets):
-        return {"success_rate": success, "precise_rate": precise, "offsets": offsets}
+        return {"success_rate": success, "precise_rate_all": precise, "offsets": offsets}
 
     figures = [
         f(1.000, 0.95, 0.40),  # docks everything but is less often precise

@@ -174,6 +174,8 @@ class CurriculumResult:
     env_steps: int
     updates: int
     selected: dict | None = None  # the validation snapshot kept, if `select_best_policy`
+    snapshots: list[tuple[dict, dict]] = field(default_factory=list)
+    """every validated snapshot of the final phase: (validation figures, state dict)"""
 
     @property
     def env_steps_per_s(self) -> float:
@@ -469,4 +471,5 @@ def _train(
         env_steps=env_steps,
         updates=agent.n_updates,
         selected=best,
+        snapshots=snapshots,
     )

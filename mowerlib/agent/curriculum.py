@@ -105,7 +105,10 @@ class CurriculumConfig:
     return_window: int = 1000
     """episodes in the moving average"""
     perturb_readings: bool = False
-    """train on perturbed readings (Gaussian noise, dropped detections); see `perturbation`"""
+    """train on perturbed readings (Gaussian noise, dropped detections); see `perturbation`.
+    Off by default: measured on one seed at the field detector's levels, it did not help —
+    paper90 with 0.4 px noise and 1 % drops 0.88 docked vs 0.99 trained clean, and with the
+    field detector in the loop 90/90 for both but MAE 1.1 cm, 1.5° vs 0.23 cm, 0.48°"""
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     """the perturbation's levels when `perturb_readings`"""
     dqn: DQNConfig = field(default_factory=DQNConfig)

@@ -36,8 +36,11 @@ class DQNConfig:
     policy that the final phase's snapshot selection picks from"""
     batch_size: int = 512
     """transitions per update step"""
-    tau: float = 0.005
-    """soft target update θ' ← τθ + (1 − τ)θ' after every update step"""
+    tau: float = 0.002
+    """soft target update θ' ← τθ + (1 − τ)θ' after every update step. 0.002 (a target that
+    averages over ~500 updates) rather than 0.005: measured on 5 seeds with the default
+    curriculum (benchmarks/train_agent.py), 0.005 gave 4 of 5 seeds meeting every paper90
+    aim (seed 0: max 2.45 cm, 4.4°), 0.002 all 5"""
     huber_delta: float = 1.0
     """the Huber loss's switch from quadratic to linear, in scaled-reward units"""
     max_grad_norm: float = 10.0

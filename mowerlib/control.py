@@ -19,8 +19,15 @@ stop land close to the line on a real machine, both switchable in `ControlConfig
   takes effect (the pose estimate carried through the commands still in flight: a Smith
   predictor), so a policy trained without delay sees the world as it did in training.
 
-A missed detection holds that marker's last reading and is counted; after
-`max_missed_in_row` frames with a marker missing the loop stops the mower ("markers lost").
+A missed detection holds that marker's last reading and is counted. With
+`missing_marker="predict"` (default) the held reading moves with the mower: the missing marker
+is put where the last pose estimate, carried through the command executed since (the known
+latency), says it is, and the marker still seen corrects the pose; `"hold"` keeps the stale
+reading as it was. After `max_missed_in_row` frames in a row with both markers missing, or
+`max_one_missed_in_row` frames with one missing (the other still fixes the lateral offset),
+the loop stops the mower ("markers lost"). The longer limit for one marker is measured: a
+red body around the red stop button made the field detector lose the button for the last
+half metre of a trial, and five frames stopped the mower 23 cm short.
 A reading that cannot be right is treated as a miss too: one whose two markers no rigid mower
 explains (least-squares residual above `gate_residual_px`, e.g. a red flower taken for the stop
 button), or whose pose jumps further than the mower can move (`gate_jump_m`).
@@ -72,7 +79,9 @@ class ControlConfig:
     # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables
     slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency
-    max_missed_in_row: int = 5  # frames with a marker missing before the loop stops the mower
+    max_missed_in_row: int = 5  # frames with both markers missing before the loop stops the mower
+    max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
+    missing_marker: str = "predict"  # a missing marker's reading: "predict" (moved) or "hold"
     max_steps: int = 300  # 60 s at 5 Hz
     dt_s: float = 0.2
     gate_residual_px: float = 4.0  # a reading no rigid mower explains this well is a miss (0: off)
@@ -89,6 +98,16 @@ class ControlConfig:
             )
         if self.max_missed_in_row < 1:
             raise ValueError(f"max_missed_in_row must be ≥ 1, got {self.max_missed_in_row}")
+        if self.max_one_missed_in_row < self.max_missed_in_row:
+            raise ValueError(
+                f"max_one_missed_in_row ({self.max_one_missed_in_row}) must be ≥ "
+                f"max_missed_in_row ({self.max_missed_in_row}): one marker seen is better "
+                "than none"
+            )
+        if self.missing_marker not in ("predict", "hold"):
+            raise ValueError(
+                f"missing_marker must be 'predict' or 'hold', got {self.missing_marker!r}"
+            )
 
 
 @dataclass
@@ -146,7 +165,12 @@ class ControlLoop:
             maxlen=max(self.config.assumed_latency_steps, 1)
         )
         self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY)
-        self.missed_in_row = 0
+        # every command sent, newest last: the one executed in the last period is latency+1 back
+        self.sent: deque[tuple[float, float]] = deque(
+            maxlen=self.config.assumed_latency_steps + 1
+        )
+        self.missed_in_row = 0  # frames in a row with a marker (one or both) missing
+        self.lost_in_row = 0  # frames in a row with both markers missing
         self.missed_total = 0
         self.steps = 0
         self.stopped = False
@@ -172,19 +196,24 @@ class ControlLoop:
             missing[:] = True  # the whole reading is rejected: hold the last one
             self.rejected += 1
         missed = int(missing[:2].any()) + int(missing[2:].any())
-        held = np.where(missing, self.last, raw)
+        held = np.where(missing, self._fill_for_missing(missed), raw)
         if missed:
             self.missed_in_row += 1
             self.missed_total += missed
         else:
             self.missed_in_row = 0
+        self.lost_in_row = self.lost_in_row + 1 if missed == 2 else 0
         if not np.isfinite(held).all():  # nothing seen yet for some marker: wait, don't move
             if self.missed_in_row >= self.config.max_missed_in_row:
                 return self._stop("markers_lost", held, missed)
+            self.sent.append((0.0, 0.0))
             return Decision(0.0, 0.0, None, False, "waiting_for_markers", held,
                             np.full(3, np.nan), missed)  # fmt: skip
         self.last = held
-        if self.missed_in_row >= self.config.max_missed_in_row:
+        if (
+            self.lost_in_row >= self.config.max_missed_in_row
+            or self.missed_in_row >= self.config.max_one_missed_in_row
+        ):
             return self._stop("markers_lost", held, missed)
         if not self.history:
             self.history.extend([held] * HISTORY)
@@ -223,7 +252,19 @@ class ControlLoop:
                 return self._stop("observed_y", held, missed, pose)
         if self.config.assumed_latency_steps > 0:
             self.in_flight.append((v, omega))
+        self.sent.append((v, omega))
         return Decision(v, omega, action, False, "", held, pose, missed)
+
+    def _fill_for_missing(self, missed: int) -> np.ndarray:
+        """The readings (4,) that stand in for missing ones: the last held readings, or with
+        `missing_marker="predict"` and one marker missing, the markers where the last pose
+        estimate carried through the command executed since puts them."""
+        if missed != 1 or self.config.missing_marker != "predict" or self.last_pose is None:
+            return self.last
+        lag = self.config.assumed_latency_steps + 1
+        v, omega = self.sent[-lag] if len(self.sent) >= lag else (0.0, 0.0)
+        moved = step_unicycle_one(*(float(p) for p in self.last_pose), v, omega, self.config.dt_s)
+        return self.geometry.marker_centers(np.array(moved))[0]
 
     def _implausible(self, raw: np.ndarray) -> bool:
         """True when a complete reading is inconsistent with a rigid mower or jumps."""

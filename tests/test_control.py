@@ -157,6 +157,51 @@ def test_one_missed_marker_holds_its_last_reading():
     np.testing.assert_allclose(d.readings, good)
 
 
+def test_a_missing_marker_moves_with_the_executed_command():
+    """With one marker missing, its stand-in reading is where the last pose carried through
+    the command executed since puts it (latency L: the command sent L + 1 frames back)."""
+    geometry = Geometry()
+    for latency in (0, 1):
+        loop = p_loop(assumed_latency_steps=latency, compensate_latency=False)
+        held = ControlLoop(PController(ACTIONS), ACTIONS, geometry, config=ControlConfig(
+            assumed_latency_steps=latency, compensate_latency=False, missing_marker="hold"))
+        pose = (0.05, 0.1, 0.1)
+        sent = []
+        for _ in range(latency + 1):
+            d = loop.step(readings=geometry.marker_centers(np.array(pose))[0])
+            held.step(readings=geometry.marker_centers(np.array(pose))[0])
+            sent.append((d.v, d.omega))
+        assert sent[0][0] > 0  # the first command moves the mower
+        executed = sent[-(latency + 1)]
+        moved = step_unicycle_one(*pose, *executed, 0.2)
+        true_now = geometry.marker_centers(np.array(moved))[0]
+        half = true_now.copy()
+        half[2:] = np.nan
+        d = loop.step(readings=half)
+        assert d.missed == 1 and not d.stop
+        np.testing.assert_allclose(d.readings, true_now, atol=1e-9)  # exact: the model is exact
+        stale = held.step(readings=half)
+        np.testing.assert_allclose(stale.readings[2:], geometry.marker_centers(
+            np.array(pose))[0][2:])  # "hold" keeps the old reading
+        assert np.abs(stale.readings[2:] - true_now[2:]).max() > 1e-3
+
+
+def test_one_marker_missing_stops_later_than_both():
+    good = Geometry().marker_centers(np.array([0.0, 0.0, 0.0]))[0]
+    one = good.copy()
+    one[:2] = np.nan
+    for readings, limit in ((np.full(4, np.nan), 3), (one, 7)):
+        loop = p_loop(max_missed_in_row=3, max_one_missed_in_row=7)
+        loop.step(readings=good)
+        decisions = [loop.step(readings=readings) for _ in range(limit)]
+        assert not any(d.stop for d in decisions[:-1])
+        assert decisions[-1].stop and decisions[-1].reason == "markers_lost"
+    with pytest.raises(ValueError, match="max_one_missed_in_row"):
+        ControlConfig(max_missed_in_row=5, max_one_missed_in_row=4)
+    with pytest.raises(ValueError, match="missing_marker must be 'predict' or 'hold'"):
+        ControlConfig(missing_marker="guess")
+
+
 def test_loop_waits_without_moving_until_markers_are_seen():
     loop = p_loop(max_missed_in_row=3)
     d = loop.step(readings=np.full(4, np.nan))

@@ -75,8 +75,11 @@ class ControlConfig:
     stop_y_m: float = 1.0  # the stop line (the paper's: observed Y exceeds 1 m)
     stop_rule: str = "predictive"  # "predictive" or "paper" (see module doc)
     assumed_latency_steps: int = 1  # command latency the loop expects when predicting a stop
-    slow_zone_m: float | None = None  # within this of the line only the slowest speed; None:
-    # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables
+    slow_zone_m: float | None = 0.08  # within this of the line only the slowest speed; None:
+    # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables.
+    # 0.08 m, tuned on random starts (3 × 150, seeds 11–13; never the 90-trial grid) with the
+    # field detector and the default reality: MAE θ 0.48 / 0.43 / 0.52° against 0.61 / 0.51 /
+    # 0.60° for one fastest step, MAE X unchanged (0.21 / 0.37 / 0.57 cm), 0.12 m worse
     slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency
     max_missed_in_row: int = 5  # frames with both markers missing before the loop stops the mower

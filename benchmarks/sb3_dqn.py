@@ -52,7 +52,6 @@ import dataclasses
 import gc
 import json
 import os
-import platform
 import time
 import warnings
 from pathlib import Path
@@ -64,6 +63,7 @@ import torch
 
 from mowerlib.agent import CurriculumConfig, DQNConfig, train
 from mowerlib.agent.network import observation_normalization
+from mowerlib.bench import torch_machine_info
 from mowerlib.evaluate import evaluate_agent, evaluate_policy
 from mowerlib.geometry import Geometry
 from mowerlib.results import to_jsonable, write_json_atomic
@@ -170,7 +170,7 @@ class MowerVecEnv(VecEnv):
         return obs, (reward * self.reward_scale).astype(np.float32), done, infos
 
     def close(self) -> None:
-        pass
+        self.venv.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         return [getattr(self.venv, attr_name)] * len(self._indices(indices))
@@ -179,7 +179,10 @@ class MowerVecEnv(VecEnv):
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *args, indices: Any = None, **kwargs) -> list[Any]:
-        raise NotImplementedError("the vector env has no per-sub-env methods")
+        raise NotImplementedError(
+            f"env_method({method_name!r}): MowerDockingVectorEnv steps its sub-envs as one "
+            "numpy batch and has no per-sub-env methods; use get_attr/set_attr on the batch"
+        )
 
     def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
         return [False] * len(self._indices(indices))
@@ -588,16 +591,11 @@ def main() -> None:
     doc = {
         "command": command,
         "quick": args.quick,
-        "machine": {
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-            "torch": torch.__version__,
-            "torch_threads": torch.get_num_threads(),
-            "numpy": np.__version__,
-            "gymnasium": gymnasium.__version__,
-            "stable_baselines3": stable_baselines3.__version__,
-        },
+        "machine": torch_machine_info(
+            numpy=np.__version__,
+            gymnasium=gymnasium.__version__,
+            stable_baselines3=stable_baselines3.__version__,
+        ),
         "protocol": "paper90, perfect readings, the vector runner of mowerlib.evaluate, "
         "evaluation seed = training seed",
         "wall_clock": "ours: the training loop of train_curriculum (env and learner setup, "

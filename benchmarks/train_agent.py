@@ -16,7 +16,6 @@ import argparse
 import ast
 import dataclasses
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 import torch
 
 from mowerlib.agent import CurriculumConfig, DQNConfig, train
+from mowerlib.bench import torch_machine_info
 from mowerlib.evaluate import evaluate_agent
 from mowerlib.results import write_json_atomic
 
@@ -162,13 +162,7 @@ def main() -> None:
                     + (["--set", *args.set] if args.set else [])
                     + (["--dqn", *args.dqn] if args.dqn else [])
                 ),
-                "machine": {
-                    "cpus": os.cpu_count(),
-                    "platform": platform.platform(),
-                    "python": platform.python_version(),
-                    "torch": torch.__version__,
-                    "torch_threads": torch.get_num_threads(),
-                },
+                "machine": torch_machine_info(),
                 "aims": AIMS,
                 "config": dataclasses.asdict(cfg),
                 "runs": runs,

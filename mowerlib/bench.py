@@ -8,7 +8,22 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_sim", "pin_to_one_core"]
+__all__ = ["bench_sim", "pin_to_one_core", "torch_machine_info"]
+
+
+def torch_machine_info(**extra) -> dict:
+    """The machine a training benchmark ran on (CPUs, platform, Python, torch and its thread
+    count), plus `extra` entries (e.g. other library versions), for its JSON record."""
+    import torch
+
+    return {
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "torch_threads": torch.get_num_threads(),
+        **extra,
+    }
 
 
 def pin_to_one_core() -> tuple[int | None, set[int] | None]:

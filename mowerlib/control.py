@@ -163,12 +163,9 @@ class ControlLoop:
     def reset(self) -> None:
         self.history: deque[np.ndarray] = deque(maxlen=HISTORY)
         self.last = np.full(4, np.nan)
-        # commands sent but not yet executed (the assumed latency), as (v, ω)
-        self.in_flight: deque[tuple[float, float]] = deque(
-            maxlen=max(self.config.assumed_latency_steps, 1)
-        )
         self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY)
-        # every command sent, newest last: the one executed in the last period is latency+1 back
+        # the last commands sent, (v, ω), newest last: the newest `assumed_latency_steps` are
+        # still in flight, the one before them ran during the last control period
         self.sent: deque[tuple[float, float]] = deque(
             maxlen=self.config.assumed_latency_steps + 1
         )
@@ -179,6 +176,12 @@ class ControlLoop:
         self.stopped = False
         self.rejected = 0
         self.last_pose: np.ndarray | None = None
+
+    @property
+    def in_flight(self) -> list[tuple[float, float]]:
+        """Commands sent but not yet executed under the assumed latency, oldest first."""
+        latency = self.config.assumed_latency_steps
+        return list(self.sent)[-latency:] if latency > 0 else []
 
     # ------------------------------------------------------------------ one frame
     def step(self, frame: np.ndarray | None = None, readings: np.ndarray | None = None) -> Decision:
@@ -231,13 +234,14 @@ class ControlLoop:
         # if we stop now, and (with `compensate_latency`) what the policy should act on — a
         # Smith predictor, so the policy sees the world as in training, without the delay
         rest = tuple(float(p) for p in pose)
-        for v_sent, w_sent in self.in_flight:
+        in_flight = self.in_flight
+        for v_sent, w_sent in in_flight:
             rest = step_unicycle_one(*rest, v_sent, w_sent, self.config.dt_s)
         y_rest = rest[1]
         line = self.config.stop_y_m
         if self.config.stop_rule == "paper" and pose[1] >= line:
             return self._stop("observed_y", held, missed, pose)
-        if self.config.compensate_latency and self.in_flight:
+        if self.config.compensate_latency and in_flight:
             predicted = self.geometry.marker_centers(np.array(rest))[0]
         else:
             predicted = held
@@ -253,8 +257,6 @@ class ControlLoop:
             step_travel = v * self.config.dt_s * math.cos(rest[2])
             if y_rest >= line - step_travel / 2:  # stopping now lands nearer the line
                 return self._stop("observed_y", held, missed, pose)
-        if self.config.assumed_latency_steps > 0:
-            self.in_flight.append((v, omega))
         self.sent.append((v, omega))
         return Decision(v, omega, action, False, "", held, pose, missed)
 

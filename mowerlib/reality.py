@@ -27,6 +27,7 @@ import dataclasses
 import json
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,11 +121,16 @@ class SimulatedMower:
     `apply(v, ω)` sends one command and advances one control period, executing the command
     sent `latency_steps` periods earlier (zero before the first). `stop()` sends zero and lets
     the commands still in flight run out, as a real mower does after a stop is sent.
+
+    `limit`, when given, maps the velocity the mower would execute (after gain error, noise
+    and deadband) to what its motors can do, e.g. `VelocityLimits.clamp_pair`: a limit on
+    the command alone lets a large gain error drive the plant past it.
     """
 
     def __init__(
         self, pose: tuple[float, float, float], reality: RealityConfig, dt: float,
         rng: np.random.Generator,
+        limit: Callable[[float, float], tuple[float, float]] | None = None,
     ) -> None:  # fmt: skip
         self.pose = tuple(float(p) for p in pose)
         self.reality = reality
@@ -134,6 +140,7 @@ class SimulatedMower:
         self.gain_w = 1.0 + rng.uniform(-1, 1) * reality.gain_error
         self.in_flight: deque[tuple[float, float]] = deque([(0.0, 0.0)] * reality.latency_steps)
         self.trajectory = [self.pose]
+        self.limit = limit
 
     def apply(self, v: float, omega: float) -> tuple[float, float, float]:
         if not (math.isfinite(v) and math.isfinite(omega)):
@@ -145,6 +152,8 @@ class SimulatedMower:
             v_cmd = 0.0
         v_act = v_cmd * self.gain_v * (1 + r.velocity_noise * self.rng.standard_normal())
         w_act = w_cmd * self.gain_w * (1 + r.heading_rate_noise * self.rng.standard_normal())
+        if self.limit is not None:  # the motors' envelope bounds what is executed
+            v_act, w_act = self.limit(v_act, w_act)
         self.pose = step_unicycle_one(*self.pose, v_act, w_act, self.dt)
         self.trajectory.append(self.pose)
         return self.pose

@@ -57,16 +57,40 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
     from mowerlib.detect.dataset import make_dataset
-    from mowerlib.detect.labels import import_yolo_dataset
+    from mowerlib.detect.exports import import_export
 
     if args.import_from:
-        counts = import_yolo_dataset(args.import_from, args.out)
-        print(f"imported {counts} images from {args.import_from} into {args.out}")
+        fractions = tuple(float(f) for f in args.split.split(","))
+        report = import_export(args.import_from, args.out, format=args.format, fit=args.fit,
+                               split_fractions=fractions, split_seed=args.seed,
+                               image_dir=args.images)  # fmt: skip
+        print(f"format: {report['format_title']} ({report['format']})")
+        print(f"split: {report['split']}; images {report['counts']}; markers "
+              f"{report['markers']}; photos of another aspect ({report['fit']['rule']}): "
+              f"{report['fit']['photos_refit']}, markers dropped by it: "
+              f"{report['fit']['markers_dropped']}")  # fmt: skip
+        print(f"imported {args.import_from} into {args.out}")
         return 0
     if args.style is None or args.n is None:
         raise ValueError("--style and --n are required unless --import-from is given")
     counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet)
     print(f"wrote {args.style}-style dataset {counts} to {args.out}")
+    return 0
+
+
+def _cmd_prelabel(args: argparse.Namespace) -> int:
+    from mowerlib.detect.prelabel import prelabel_folder
+
+    summary = prelabel_folder(args.images, args.out, args.weights, fit=args.fit,
+                              image_root_url=args.image_root_url,
+                              document_root=args.document_root)  # fmt: skip
+    print(f"proposed by {summary['source']} for {summary['photos']} photos: "
+          f"{summary['proposed']}")  # fmt: skip
+    print(f"Label Studio: import {summary['label_studio_tasks']} into a project labelled with "
+          f"{summary['label_studio_config']}")  # fmt: skip
+    print(f"CVAT: upload {summary['cvat_yolo_zip']} as 'YOLO 1.1' annotations to a task made "
+          f"from the same photos")  # fmt: skip
+    print(f"review sheet: {summary['review_sheet']}")
     return 0
 
 
@@ -189,9 +213,33 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", required=True)
     ds.add_argument("--seed", type=int, default=0)
     ds.add_argument("--import-from", dest="import_from", default=None,
-                    help="an external YOLO dataset (a CVAT or Label Studio export)")  # fmt: skip
+                    help="a labelling export (folder or .zip): Ultralytics YOLO, Label Studio "
+                         "YOLO or COCO, CVAT YOLO 1.1 or COCO 1.0")  # fmt: skip
+    ds.add_argument("--format", default="auto",
+                    choices=["auto", "ultralytics", "label-studio-yolo", "cvat-yolo",
+                             "label-studio-coco", "cvat-coco", "coco"])  # fmt: skip
+    ds.add_argument("--fit", default="letterbox", choices=["letterbox", "crop"],
+                    help="another aspect ratio: pad (letterbox) or cut (crop)")  # fmt: skip
+    ds.add_argument("--split", default="0.8,0.1,0.1",
+                    help="train,val,test fractions of a flat export (by --seed)")  # fmt: skip
+    ds.add_argument("--images", default=None,
+                    help="folder of the photos, for an export made without images")  # fmt: skip
     ds.add_argument("--quiet", action="store_true")
     ds.set_defaults(func=_cmd_dataset)
+
+    pl = sub.add_parser("prelabel", help="propose boxes for photos, for Label Studio and CVAT")
+    pl.add_argument("--images", required=True, help="folder of photos")
+    pl.add_argument("--out", required=True, help="folder for the tasks, the export, the sheet")
+    pl.add_argument("--weights", default=None,
+                    help="detector checkpoint (e.g. results/detector-field.pt); "
+                         "without it, the colour pre-labeller")  # fmt: skip
+    pl.add_argument("--fit", default="letterbox", choices=["letterbox", "crop"])
+    pl.add_argument("--image-root-url", dest="image_root_url", default="/data/local-files/?d=",
+                    help="Label Studio URL prefix of the photos")  # fmt: skip
+    pl.add_argument("--document-root", dest="document_root", default=None,
+                    help="Label Studio's local-files document root (default: the parent of "
+                         "--images)")  # fmt: skip
+    pl.set_defaults(func=_cmd_prelabel)
 
     det = sub.add_parser("detector", help="train or evaluate the marker detector")
     det_sub = det.add_subparsers(dest="what", required=True)

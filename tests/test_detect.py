@@ -5,10 +5,10 @@ import pytest
 import torch
 
 from mowerlib.detect.dataset import DatasetConfig, make_dataset, render_labelled, sample_poses
+from mowerlib.detect.exports import import_export
 from mowerlib.detect.infer import MarkerDetector
 from mowerlib.detect.labels import (
     LabelError,
-    import_yolo_dataset,
     load_split,
     read_label_file,
     write_data_yaml,
@@ -197,8 +197,8 @@ def test_import_external_dataset_remaps_classes_and_resizes(tmp_path):
     (src / "data.yaml").write_text("names:\n  0: mower\n  1: logo\n  2: stop_button\n")
     cv2.imwrite(str(src / "images" / "train" / "a.jpg"), np.zeros((720, 1280, 3), np.uint8))
     (src / "labels" / "train" / "a.txt").write_text("2 0.5 0.5 0.1 0.05\n0 0.5 0.5 0.9 0.9\n")
-    counts = import_yolo_dataset(src, tmp_path / "ours")
-    assert counts == {"train": 1}
+    report = import_export(src, tmp_path / "ours")
+    assert report["counts"] == {"train": 1} and report["format"] == "ultralytics"
     split = load_split(tmp_path / "ours", "train")
     assert split.images.shape == (1, 180, 320, 3)
     assert list(split.present[0]) == [True, False]
@@ -224,7 +224,7 @@ def test_import_names_file_and_line_of_a_malformed_label(tmp_path, line, match):
     cv2.imwrite(str(src / "images" / "val" / "b.png"), np.zeros((180, 320, 3), np.uint8))
     (src / "labels" / "val" / "b.txt").write_text("0 0.5 0.5 0.1 0.1\n" + line + "\n")
     with pytest.raises(LabelError, match=rf"b\.txt, line 2: .*{match}"):
-        import_yolo_dataset(src, tmp_path / "ours")
+        import_export(src, tmp_path / "ours")
 
 
 def test_duplicate_class_in_a_label_file_is_rejected(tmp_path):

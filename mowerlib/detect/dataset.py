@@ -29,6 +29,8 @@ __all__ = [
     "make_dataset",
     "ensure_dataset",
     "generator_fingerprint",
+    "FieldPhotos",
+    "make_field_photos",
 ]
 
 STYLES = ("sim", "field")
@@ -174,6 +176,55 @@ def make_dataset(
     write_data_yaml(out, {"style": style, "seed": seed, "n": n,
                           "generator": generator_fingerprint(config, geometry_config)})  # fmt: skip
     return sizes
+
+
+@dataclass
+class FieldPhotos:
+    """Field-style "photos" at the camera's resolution and their true boxes (photo pixels)."""
+
+    paths: list[Path]
+    boxes_px: np.ndarray  # (N, 2, 4)
+    present: np.ndarray  # (N, 2)
+    size: tuple[int, int]  # (W, H)
+
+
+def make_field_photos(
+    n: int,
+    out: str | Path,
+    seed: int,
+    size: tuple[int, int] = (1280, 720),
+    style: FieldStyleConfig | None = None,
+    config: DatasetConfig | None = None,
+) -> FieldPhotos:
+    """n field-style frames rendered at `size` (the C270's 1280×720 by default), written as
+    JPEG photos `out/photo_NNNN.jpg` with the truth in `out/truth.npz` — unlabelled photos
+    for the pre-labelling tools, whose true boxes say how good the proposals are. Reused when
+    `out` already holds the same n, seed and size."""
+    out = Path(out)
+    truth = out / "truth.npz"
+    key = np.array([n, seed, *size])
+    if truth.exists():
+        saved = np.load(truth)
+        if np.array_equal(saved["key"], key):
+            paths = [out / f"photo_{i:04d}.jpg" for i in range(n)]
+            if all(p.exists() for p in paths):
+                return FieldPhotos(paths, saved["boxes_px"], saved["present"], tuple(size))
+    geometry_config = GeometryConfig(image_width=size[0], image_height=size[1])
+    bank, scenes = np.random.SeedSequence(seed).spawn(2)
+    renderer = FieldRenderer(
+        geometry_config, style or FieldStyleConfig(), np.random.default_rng(bank)
+    )
+    rng = np.random.default_rng(scenes)
+    poses = sample_poses(n, rng, config or DatasetConfig())
+    out.mkdir(parents=True, exist_ok=True)
+    paths, boxes, present = [], np.empty((n, 2, 4)), np.empty((n, 2), bool)
+    for i, pose in enumerate(poses):
+        frame = renderer.render(pose, rng)  # already JPEG-compressed by the renderer
+        paths.append(out / f"photo_{i:04d}.jpg")
+        cv2.imwrite(str(paths[-1]), frame.image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+        boxes[i], present[i] = frame.boxes_px, frame.present
+    np.savez(truth, key=key, boxes_px=boxes, present=present, poses=poses)
+    return FieldPhotos(paths, boxes, present, tuple(size))
 
 
 def generator_fingerprint(

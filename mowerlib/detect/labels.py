@@ -3,11 +3,13 @@
 Layout: `images/{train,val,test}/NAME.{png,jpg}`, `labels/{train,val,test}/NAME.txt` with one
 `class cx cy w h` row per marker present (normalized to the image size), and `data.yaml` with
 `names: {0: stop_button, 1: logo}`. Each class appears at most once per image; a marker that
-is absent (out of view, occluded) has no row.
+is absent (out of view, occluded) has no row. Exports of labelling tools (CVAT, Label Studio,
+COCO) come in through `mowerlib.detect.exports.import_export`.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,12 +23,15 @@ __all__ = [
     "IMAGE_SUFFIXES",
     "LabelError",
     "LabelledSplit",
+    "canonical_class_name",
+    "class_remap",
+    "read_names_file",
+    "read_obj_data",
     "write_label_file",
     "read_label_file",
     "write_data_yaml",
     "read_data_yaml",
     "load_split",
-    "import_yolo_dataset",
 ]
 
 SPLITS = ("train", "val", "test")
@@ -94,6 +99,54 @@ def read_label_file(
         boxes[cls] = [(cx - bw / 2) * w, (cy - bh / 2) * h, (cx + bw / 2) * w, (cy + bh / 2) * h]
         present[cls] = True
     return boxes, present
+
+
+def canonical_class_name(name: str) -> str:
+    """A class name as compared: lower case, runs of spaces and hyphens → one underscore."""
+    return re.sub(r"[\s\-]+", "_", str(name).strip().lower())
+
+
+def class_remap(names: dict[int, str], where: str) -> dict[int, int]:
+    """Map an export's class ids to ours by name; `where` (the names file) goes in errors."""
+    by_name = {}
+    for cls, name in names.items():
+        key = canonical_class_name(name)
+        if key in by_name:
+            raise LabelError(f"{where}: class name {name!r} appears twice (ids {by_name[key]} "
+                             f"and {cls}); each class once")  # fmt: skip
+        by_name[key] = cls
+    missing = [n for n in MARKER_NAMES if n not in by_name]
+    if missing:
+        raise LabelError(
+            f"{where}: classes {dict(names)} lack {missing}; name the boxes "
+            f"{list(MARKER_NAMES)} in the labelling tool (case, spaces and hyphens are ignored)"
+        )
+    return {by_name[name]: ours for ours, name in enumerate(MARKER_NAMES)}
+
+
+def read_names_file(path: Path) -> dict[int, str]:
+    """classes.txt / obj.names: one class name a line, ids in line order."""
+    lines = path.read_text().splitlines()
+    while lines and not lines[-1].strip():
+        lines.pop()
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            raise LabelError(f"{path}, line {number}: empty class name; one name a line")
+    return {i: line.strip() for i, line in enumerate(lines)}
+
+
+def read_obj_data(path: Path) -> dict[str, str]:
+    """Darknet obj.data (CVAT YOLO 1.1): `key = value` lines, # comments."""
+    values = {}
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            continue
+        if "=" not in text:
+            raise LabelError(f"{path}, line {number}: {line!r}: expected 'key = value'")
+        key, value = (s.strip() for s in text.split("=", 1))
+        values[key] = value
+    return values
 
 
 def write_data_yaml(root: Path, extra: dict | None = None) -> Path:
@@ -179,51 +232,3 @@ def load_split(root: str | Path, split: str, size: tuple[int, int] = (320, 180))
         images[i] = bgr[..., ::-1]
         boxes[i], present[i] = read_label_file(root / "labels" / split / f"{path.stem}.txt", size)
     return LabelledSplit(images, boxes, present, list(MARKER_NAMES))
-
-
-def import_yolo_dataset(
-    source: str | Path, out: str | Path, size: tuple[int, int] = (320, 180)
-) -> dict[str, int]:
-    """Copy an external YOLO-format dataset (e.g. exported from CVAT or Label Studio) into our
-    layout, resizing images to `size` (same aspect ratio required) and validating every label.
-
-    Class names are matched by name ('stop_button', 'logo'), so an export whose ids differ is
-    remapped. Returns the number of images per split.
-    """
-    source, out = Path(source), Path(out)
-    data = read_data_yaml(source)
-    by_name = {name: cls for cls, name in data["names"].items()}
-    missing = [n for n in MARKER_NAMES if n not in by_name]
-    if missing:
-        raise LabelError(
-            f"{source / 'data.yaml'}: names {data['names']} lack {missing}; "
-            f"expected {dict(enumerate(MARKER_NAMES))}"
-        )
-    remap = {by_name[name]: ours for ours, name in enumerate(MARKER_NAMES)}
-    w, h = size
-    counts = {}
-    for split in SPLITS:
-        folder = source / "images" / split
-        if not folder.is_dir():
-            continue
-        (out / "images" / split).mkdir(parents=True, exist_ok=True)
-        (out / "labels" / split).mkdir(parents=True, exist_ok=True)
-        files = _image_files(folder)
-        for path in files:
-            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if bgr is None:
-                raise LabelError(f"{path}: not a readable image")
-            ih, iw = bgr.shape[:2]
-            if abs(iw / ih - w / h) > 0.01 * (w / h):
-                raise LabelError(f"{path}: aspect {iw}×{ih} differs from the camera's {w}×{h}")
-            label_path = source / "labels" / split / f"{path.stem}.txt"
-            boxes, present = read_label_file(label_path, (iw, ih), remap)  # validates every line
-            scale = np.array([w / iw, h / ih, w / iw, h / ih])
-            write_label_file(
-                out / "labels" / split / f"{path.stem}.txt", boxes * scale, present, size
-            )
-            resized = cv2.resize(bgr, (w, h), interpolation=cv2.INTER_AREA)
-            cv2.imwrite(str(out / "images" / split / f"{path.stem}.png"), resized)
-        counts[split] = len(files)
-    write_data_yaml(out, {"source": str(source)})
-    return counts

@@ -1,22 +1,38 @@
-"""Labelling help for real photos: a colour-segmentation pre-labeller and a review sheet.
+"""Labelling help for real photos: proposals from a trained detector (or, before any detector
+exists, from colour segmentation), written for review in Label Studio and CVAT, and a review
+sheet showing them with their confidences.
 
-The pre-labeller proposes the stop button's box from red pixels, and the logo's from dark
-pixels just behind it (higher in the image); a person then checks the proposals on the review
-sheet (boxes drawn, one tile per image) and fixes them in a labelling tool such as CVAT or
-Label Studio before the photos train the detector (`import_yolo_dataset`).
+`prelabel_folder(photos, out, weights)` is what `mowerlib prelabel` runs. Each photo is
+brought onto the detector's image by the `mowerlib.detect.fit` rule, the detector proposes one
+box per marker with a confidence, and the boxes are mapped back to the photo's pixels. The
+colour pre-labeller proposes the stop button from red pixels and the logo from dark pixels
+just behind it; it gives no confidence. A person corrects the proposals in the tool, exports,
+and `mowerlib dataset --import-from EXPORT` brings the photos in (`exports.import_export`).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from mowerlib.detect.labels import IMAGE_SUFFIXES, write_label_file
+from mowerlib.detect.fit import fit_image, fit_transform
+from mowerlib.detect.labels import IMAGE_SUFFIXES
+from mowerlib.detect.writers import write_cvat_yolo, write_label_studio_tasks
 from mowerlib.geometry import MARKER_NAMES
 
-__all__ = ["propose_boxes", "prelabel_folder", "draw_labels", "review_sheet", "BOX_COLORS"]
+__all__ = [
+    "BOX_COLORS",
+    "PhotoProposals",
+    "propose_boxes",
+    "propose_photos",
+    "score_proposals",
+    "prelabel_folder",
+    "draw_labels",
+    "review_sheet",
+]
 
 BOX_COLORS = ((0, 230, 255), (255, 0, 255))  # stop button cyan, logo magenta (RGB)
 
@@ -82,34 +98,25 @@ def _companion(button: np.ndarray, dark: list, min_area: int) -> np.ndarray | No
     return None if best is None else best[1]
 
 
-def prelabel_folder(images: str | Path, labels_out: str | Path) -> dict[str, int]:
-    """Write proposed YOLO labels for every image in a folder; returns counts found per class."""
-    images, labels_out = Path(images), Path(labels_out)
-    labels_out.mkdir(parents=True, exist_ok=True)
-    counts = {name: 0 for name in MARKER_NAMES} | {"images": 0}
-    for path in sorted(p for p in images.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES):
-        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"{path}: not a readable image")
-        boxes, found = propose_boxes(bgr[..., ::-1].copy())
-        h, w = bgr.shape[:2]
-        write_label_file(labels_out / f"{path.stem}.txt", boxes, found, (w, h))
-        counts["images"] += 1
-        for k, name in enumerate(MARKER_NAMES):
-            counts[name] += int(found[k])
-    return counts
-
-
 def draw_labels(
-    image: np.ndarray, boxes: np.ndarray, present: np.ndarray, scale: int = 2
+    image: np.ndarray,
+    boxes: np.ndarray,
+    present: np.ndarray,
+    scale: int = 2,
+    scores: np.ndarray | None = None,
 ) -> np.ndarray:
-    """An upscaled copy of the image with each present box drawn in its class colour."""
+    """An upscaled copy of the image with each present box drawn in its class colour, and its
+    confidence beside it when `scores` (C,) is given."""
     big = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
     for k in range(len(boxes)):
         if present[k]:
             x0, y0, x1, y1 = (float(v) * scale for v in boxes[k])
             cv2.rectangle(big, (int(x0) - 1, int(y0) - 1), (int(np.ceil(x1)), int(np.ceil(y1))),
                           BOX_COLORS[k], 1)  # fmt: skip
+            if scores is not None and np.isfinite(scores[k]):
+                at = (int(x1) + 3, int(y0) + 8 + 10 * k)
+                cv2.putText(big, f"{scores[k]:.2f}", at, cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                            BOX_COLORS[k], 1, cv2.LINE_AA)  # fmt: skip
     return big
 
 
@@ -121,11 +128,13 @@ def review_sheet(
     captions: list[str] | None = None,
     columns: int = 4,
     scale: int = 2,
+    scores: np.ndarray | None = None,
 ) -> Path:
-    """Tile images with their boxes drawn into one PNG for a person to check."""
+    """Tile images with their boxes (and confidences, `scores` (N, C)) into one PNG."""
     tiles = []
     for i in range(len(images)):
-        tile = draw_labels(images[i], boxes[i], present[i], scale)
+        tile = draw_labels(images[i], boxes[i], present[i], scale,
+                           None if scores is None else scores[i])  # fmt: skip
         text = captions[i] if captions else str(i)
         cv2.putText(tile, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 2)
         cv2.putText(tile, text, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
@@ -141,3 +150,149 @@ def review_sheet(
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), sheet[..., ::-1])
     return path
+
+
+@dataclass
+class PhotoProposals:
+    """Proposals for a folder of photos, in each photo's own pixels."""
+
+    images: list[Path]
+    sizes: list[tuple[int, int]]  # (W, H) per photo
+    boxes_px: np.ndarray  # (N, 2, 4) x0, y0, x1, y1; NaN where nothing was proposed
+    found: np.ndarray  # (N, 2) bool
+    scores: np.ndarray | None  # (N, 2) detector confidences; None for the colour pre-labeller
+    source: str  # "detector <weights>" or "colour"
+    fit: str  # the fit rule that made the detector's images
+
+    def fitted(self, i: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Photo i as the detector saw it (H, W, 3) RGB, and the proposals on it (2, 4)."""
+        bgr = cv2.imread(str(self.images[i]), cv2.IMREAD_COLOR)
+        transform = fit_transform(self.sizes[i], size, self.fit)
+        return fit_image(bgr[..., ::-1], transform), transform.forward(self.boxes_px[i])
+
+
+def _photo_files(folder: Path) -> list[Path]:
+    files = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise ValueError(f"{folder}: no photos ({', '.join(IMAGE_SUFFIXES)}) to pre-label")
+    return files
+
+
+def propose_photos(
+    folder: str | Path,
+    weights: str | Path | None = None,
+    fit: str = "letterbox",
+    batch: int = 32,
+    threads: int | None = 1,
+) -> PhotoProposals:
+    """Boxes proposed for every photo in `folder`: by the detector checkpoint `weights`, or by
+    colour segmentation when `weights` is None."""
+    files = _photo_files(Path(folder))
+    detector = None
+    size = (320, 180)
+    if weights is not None:
+        from mowerlib.detect.infer import MarkerDetector
+
+        detector = MarkerDetector.load(weights, threads=threads)
+        size = (detector.config.image_width, detector.config.image_height)
+    n = len(files)
+    boxes = np.full((n, len(MARKER_NAMES), 4), np.nan)
+    found = np.zeros((n, len(MARKER_NAMES)), bool)
+    scores = np.full((n, len(MARKER_NAMES)), np.nan)
+    sizes = []
+    for start in range(0, n, batch):
+        fitted, transforms = [], []
+        for path in files[start : start + batch]:
+            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if bgr is None:
+                raise ValueError(f"{path}: not a readable image")
+            sizes.append((bgr.shape[1], bgr.shape[0]))
+            transforms.append(fit_transform(sizes[-1], size, fit))
+            fitted.append(fit_image(bgr[..., ::-1], transforms[-1]))
+        if detector is not None:
+            conf, best = detector.raw_best(
+                np.ascontiguousarray(np.stack(fitted))
+            )  # (B, C), (B, C, 4)
+            hit = conf >= detector.config.conf_threshold
+        else:
+            pairs = [propose_boxes(image) for image in fitted]
+            best, hit = np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+            conf = np.full(hit.shape, np.nan)
+        for j, transform in enumerate(transforms):
+            i = start + j
+            w, h = sizes[i]
+            photo = transform.inverse(best[j])  # (C, 4) photo pixels
+            boxes[i] = np.where(hit[j][:, None], np.clip(photo, 0, [w, h, w, h]), np.nan)
+            found[i], scores[i] = hit[j], np.where(hit[j], conf[j], np.nan)
+    source = f"detector {weights}" if detector is not None else "colour"
+    return PhotoProposals(files, sizes, boxes, found, scores if detector else None, source, fit)
+
+
+def score_proposals(
+    boxes: np.ndarray,
+    found: np.ndarray,
+    true_boxes: np.ndarray,
+    present: np.ndarray,
+    within_px: float = 2.0,
+) -> dict[str, dict]:
+    """How good proposals are against true labels, per marker: boxes (N, C, 4) in the same
+    pixels as the truth. `within_rate` counts proposals whose center is within `within_px`
+    over the images where the marker is visible (a missed marker counts as a miss)."""
+    centers = (boxes[..., :2] + boxes[..., 2:]) / 2  # (N, C, 2)
+    true_centers = (true_boxes[..., :2] + true_boxes[..., 2:]) / 2
+    err = np.linalg.norm(centers - true_centers, axis=-1)  # (N, C); NaN where either is absent
+    out = {}
+    for k, name in enumerate(MARKER_NAMES):
+        visible, hit = present[:, k], found[:, k] & present[:, k]
+        e = err[hit, k]
+        out[name] = {
+            "visible": int(visible.sum()),
+            "proposed_rate": float(hit.sum() / max(visible.sum(), 1)),
+            f"within_{within_px:g}px_rate": float((e < within_px).sum() / max(visible.sum(), 1)),
+            "median_error_px": float(np.median(e)) if len(e) else None,
+            "p95_error_px": float(np.percentile(e, 95)) if len(e) else None,
+            "false_proposals": int((found[:, k] & ~present[:, k]).sum()),
+            "absent": int((~visible).sum()),
+        }
+    return out
+
+
+def prelabel_folder(
+    photos: str | Path,
+    out: str | Path,
+    weights: str | Path | None = None,
+    fit: str = "letterbox",
+    image_root_url: str = "/data/local-files/?d=",
+    document_root: str | Path | None = None,
+    review_n: int = 12,
+    with_images: bool = True,
+) -> dict:
+    """Propose boxes for every photo and write them for review: `out/label_studio_tasks.json`
+    (+ `label_studio_config.xml`), a CVAT YOLO 1.1 export `out/cvat_yolo_1.1/` (+ .zip), and
+    `out/review_sheet.png` (the first `review_n` photos, with confidences). Returns a summary."""
+    out = Path(out)
+    proposals = propose_photos(photos, weights, fit)
+    model_version = Path(weights).name if weights is not None else "colour-prelabeller"
+    tasks = write_label_studio_tasks(out / "label_studio_tasks.json", proposals.images,
+                                     proposals.sizes, proposals.boxes_px, proposals.found,
+                                     proposals.scores, model_version, image_root_url,
+                                     document_root)  # fmt: skip
+    cvat = write_cvat_yolo(out / "cvat_yolo_1.1", proposals.images, proposals.sizes,
+                           proposals.boxes_px, proposals.found, with_images)  # fmt: skip
+    shown = range(min(review_n, len(proposals.images)))
+    fitted = [proposals.fitted(i, (320, 180)) for i in shown]
+    shown_scores = None if proposals.scores is None else proposals.scores[list(shown)]
+    sheet = review_sheet(np.stack([f[0] for f in fitted]), np.stack([f[1] for f in fitted]),
+                         proposals.found[list(shown)], out / "review_sheet.png",
+                         captions=[proposals.images[i].name for i in shown],
+                         scores=shown_scores)  # fmt: skip
+    return {
+        "source": proposals.source,
+        "photos": len(proposals.images),
+        "proposed": {name: int(proposals.found[:, k].sum()) for k, name in enumerate(MARKER_NAMES)},
+        "label_studio_tasks": str(tasks),
+        "label_studio_config": str(tasks.parent / "label_studio_config.xml"),
+        "cvat_yolo_zip": str(cvat),
+        "review_sheet": str(sheet),
+        "proposals": proposals,
+    }

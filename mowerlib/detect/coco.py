@@ -1,0 +1,160 @@
+"""COCO instances JSON (Label Studio's and CVAT's COCO exports), read through pycocotools.
+
+The file is parsed once with the position of every entry of `images`, `annotations` and
+`categories` kept, so a bad entry is reported by its line; pycocotools then indexes the
+validated dataset (annotations per image, categories by id).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mowerlib.detect.labels import LabelError, class_remap
+from mowerlib.geometry import MARKER_NAMES
+
+__all__ = ["CocoImage", "read_coco", "parse_with_lines"]
+
+_LISTS = ("images", "annotations", "categories")
+_EDGE_SLACK_PX = 1.0  # a box may overhang the image by this much (tools round outward)
+
+
+@dataclass
+class CocoImage:
+    """One `images` entry with its marker boxes (2, 4) x0, y0, x1, y1 in its pixels."""
+
+    file_name: str
+    width: int
+    height: int
+    boxes_px: np.ndarray
+    present: np.ndarray
+    where: str  # "FILE, line N" of the entry
+
+
+def parse_with_lines(path: Path) -> tuple[dict, dict[str, list[int]]]:
+    """The JSON object at `path`, and the line of each entry of its top-level lists."""
+    text = path.read_text(encoding="utf-8")
+    decoder = json.JSONDecoder()
+
+    def line_at(pos: int) -> int:
+        return text.count("\n", 0, pos) + 1
+
+    def skip(pos: int) -> int:
+        while pos < len(text) and text[pos] in " \t\r\n":
+            pos += 1
+        return pos
+
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise LabelError(f"{path}, line {exc.lineno}: not valid JSON ({exc.msg})") from None
+    if not isinstance(data, dict):
+        raise LabelError(f"{path}, line 1: expected a COCO object with {list(_LISTS)}")
+    lines: dict[str, list[int]] = {}
+    pos = skip(text.index("{") + 1)
+    while pos < len(text) and text[pos] != "}":  # walk the top-level keys in order
+        key, pos = decoder.raw_decode(text, pos)
+        pos = skip(skip(pos) + 1)  # past ':'
+        if key in _LISTS and text[pos] == "[":
+            starts, pos = [], skip(pos + 1)
+            while text[pos] != "]":
+                starts.append(line_at(pos))
+                _, pos = decoder.raw_decode(text, pos)
+                pos = skip(pos)
+                pos = skip(pos + 1) if text[pos] == "," else pos
+            lines[key] = starts
+            pos += 1
+        else:
+            _, pos = decoder.raw_decode(text, pos)
+        pos = skip(pos)
+        pos = skip(pos + 1) if pos < len(text) and text[pos] == "," else pos
+    return data, lines
+
+
+def _bbox(ann: dict, image: dict, where: str) -> np.ndarray:
+    bbox = ann.get("bbox")
+    ok = isinstance(bbox, list) and len(bbox) == 4
+    ok = ok and all(isinstance(v, int | float) and math.isfinite(v) for v in bbox)
+    if not ok:
+        raise LabelError(f"{where}: bbox must be 4 finite numbers [x, y, width, height] in "
+                         f"pixels, got {bbox!r}")  # fmt: skip
+    x, y, w, h = (float(v) for v in bbox)
+    if w <= 0 or h <= 0:
+        raise LabelError(f"{where}: bbox {bbox} must have width and height > 0")
+    W, H = image["width"], image["height"]
+    s = _EDGE_SLACK_PX
+    if x < -s or y < -s or x + w > W + s or y + h > H + s:
+        raise LabelError(f"{where}: bbox {bbox} lies outside the {W}×{H} image")
+    return np.array([max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)])
+
+
+def read_coco(path: str | Path) -> tuple[dict[int, str], list[CocoImage]]:
+    """The categories (id → name) and every image with our two markers' boxes."""
+    from pycocotools.coco import COCO
+
+    path = Path(path)
+    data, lines = parse_with_lines(path)
+    for key in _LISTS:
+        if not isinstance(data.get(key), list):
+            raise LabelError(f"{path}: '{key}' must be a list; a COCO instances file has "
+                             f"{list(_LISTS)}")  # fmt: skip
+
+    def where(key: str, i: int) -> str:
+        return f"{path}, line {lines.get(key, [0] * (i + 1))[i]}"
+
+    names = {}
+    for i, cat in enumerate(data["categories"]):
+        if not isinstance(cat, dict) or not isinstance(cat.get("id"), int) or "name" not in cat:
+            raise LabelError(f"{where('categories', i)}: a category needs an integer 'id' and "
+                             f"a 'name', got {cat!r}")  # fmt: skip
+        names[cat["id"]] = str(cat["name"])
+    remap = class_remap(names, f"{path} (categories)")
+    image_lines = {}
+    for i, image in enumerate(data["images"]):
+        good = isinstance(image, dict) and isinstance(image.get("id"), int)
+        good = good and isinstance(image.get("file_name"), str)
+        good = good and all(isinstance(image.get(k), int) and image[k] > 0
+                            for k in ("width", "height"))  # fmt: skip
+        if not good:
+            raise LabelError(
+                f"{where('images', i)}: an image needs an integer 'id', a 'file_name' and "
+                f"positive integer 'width', 'height'; got {image!r}"
+            )
+        image_lines[image["id"]] = where("images", i)
+    for i, ann in enumerate(data["annotations"]):
+        w = where("annotations", i)
+        if not isinstance(ann, dict) or ann.get("image_id") not in image_lines:
+            raise LabelError(f"{w}: annotation's image_id {ann.get('image_id')!r} is not an "
+                             f"image id of this file")  # fmt: skip
+        if ann.get("category_id") not in names:
+            raise LabelError(f"{w}: category_id {ann.get('category_id')!r} is not one of "
+                             f"{sorted(names)}")  # fmt: skip
+        ann.setdefault("id", i + 1)
+        ann["_where"] = w
+    with contextlib.redirect_stdout(io.StringIO()):  # pycocotools prints progress
+        coco = COCO()
+        coco.dataset = data
+        coco.createIndex()
+    out = []
+    for image_id in sorted(coco.imgs):
+        image = coco.imgs[image_id]
+        boxes = np.full((len(MARKER_NAMES), 4), np.nan)
+        present = np.zeros(len(MARKER_NAMES), bool)
+        for ann in coco.imgToAnns.get(image_id, []):
+            if ann["category_id"] not in remap:
+                continue  # a class we do not use
+            k = remap[ann["category_id"]]
+            box = _bbox(ann, image, ann["_where"])
+            if present[k]:
+                raise LabelError(f"{ann['_where']}: a second {MARKER_NAMES[k]} box on image "
+                                 f"{image['file_name']!r}; each marker at most once")  # fmt: skip
+            boxes[k], present[k] = box, True
+        out.append(CocoImage(image["file_name"], image["width"], image["height"], boxes,
+                             present, image_lines[image_id]))  # fmt: skip
+    return names, out

@@ -349,6 +349,9 @@ def import_export(
         raise LabelError(f"{source}: the {FORMATS[export.format]} export lists no images")
     splits = _assign_splits(export, split_fractions, split_seed)
     out = Path(out)
+    for split in SPLITS:  # every split folder, even an empty one (training reads val/)
+        for folder in ("images", "labels"):
+            (out / folder / split).mkdir(parents=True, exist_ok=True)
     counts = {s: 0 for s in SPLITS}
     markers = {name: 0 for name in MARKER_NAMES}
     refit = dropped = 0
@@ -367,8 +370,6 @@ def import_export(
         while name in used:  # the same file name in two subsets
             name += "_"
         used.add(name)
-        for folder in ("images", "labels"):
-            (out / folder / split).mkdir(parents=True, exist_ok=True)
         write_label_file(out / "labels" / split / f"{name}.txt", boxes, present, size)
         cv2.imwrite(str(out / "images" / split / f"{name}.png"), fit_image(bgr, transform))
         counts[split] += 1

@@ -13,7 +13,14 @@ from mowerlib.detect.infer import MarkerDetector
 from mowerlib.detect.labels import LabelledSplit
 from mowerlib.geometry import MARKER_NAMES
 
-__all__ = ["evaluate_detector", "detection_metrics", "coco_map"]
+__all__ = [
+    "evaluate_detector",
+    "detection_metrics",
+    "coco_map",
+    "center_errors",
+    "predict_split",
+    "matched_center_errors",
+]
 
 
 def coco_map(
@@ -64,6 +71,13 @@ def coco_map(
     return {"map50": overall[0], "map50_95": overall[1], "per_class": per_class}
 
 
+def center_errors(pred_boxes: np.ndarray, true_boxes: np.ndarray) -> np.ndarray:
+    """Distance (...,) in pixels between the centers of boxes (..., 4) x0, y0, x1, y1."""
+    centers_pred = (pred_boxes[..., :2] + pred_boxes[..., 2:]) / 2
+    centers_true = (true_boxes[..., :2] + true_boxes[..., 2:]) / 2
+    return np.linalg.norm(centers_pred - centers_true, axis=-1)
+
+
 def detection_metrics(
     conf: np.ndarray,
     pred_boxes: np.ndarray,
@@ -76,9 +90,7 @@ def detection_metrics(
     maps = coco_map(conf, pred_boxes, true_boxes, present)
     found = conf >= threshold
     matched = found & present
-    centers_pred = (pred_boxes[..., :2] + pred_boxes[..., 2:]) / 2
-    centers_true = (true_boxes[..., :2] + true_boxes[..., 2:]) / 2
-    err = np.linalg.norm(centers_pred - centers_true, axis=-1)  # (N, C) px
+    err = center_errors(pred_boxes, true_boxes)  # (N, C) px
     per_class = {}
     for k, name in enumerate(MARKER_NAMES):
         per_class[name] = {
@@ -118,13 +130,31 @@ def _rate(events: np.ndarray, population: np.ndarray) -> float | None:
     return float(events.sum() / total) if total else None
 
 
-def evaluate_detector(detector: MarkerDetector, split: LabelledSplit, batch: int = 64) -> dict:
-    """Run the detector over a loaded split and compute `detection_metrics`."""
+def predict_split(
+    detector: MarkerDetector, split: LabelledSplit, batch: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """The detector's confidence (N, C) and best box (N, C, 4) px on every image of a split."""
     confs, boxes = [], []
     for i in range(0, len(split), batch):
         c, b = detector.raw_best(np.ascontiguousarray(split.images[i : i + batch]))
         confs.append(c)
         boxes.append(b)
-    conf, pred = np.concatenate(confs), np.concatenate(boxes)
+    return np.concatenate(confs), np.concatenate(boxes)
+
+
+def evaluate_detector(detector: MarkerDetector, split: LabelledSplit, batch: int = 64) -> dict:
+    """Run the detector over a loaded split and compute `detection_metrics`."""
+    conf, pred = predict_split(detector, split, batch)
     true = np.nan_to_num(split.boxes)
     return detection_metrics(conf, pred, true, split.present, detector.config.conf_threshold)
+
+
+def matched_center_errors(
+    detector: MarkerDetector, split: LabelledSplit, batch: int = 64
+) -> dict[str, np.ndarray]:
+    """Per marker, the center errors (px) of the detections matched to a present marker —
+    the values `evaluate_detector` summarises, for a histogram."""
+    conf, pred = predict_split(detector, split, batch)
+    err = center_errors(pred, np.nan_to_num(split.boxes))  # (N, C)
+    matched = (conf >= detector.config.conf_threshold) & split.present
+    return {name: err[matched[:, k], k] for k, name in enumerate(MARKER_NAMES)}

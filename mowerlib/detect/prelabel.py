@@ -238,9 +238,9 @@ def score_proposals(
     """How good proposals are against true labels, per marker: boxes (N, C, 4) in the same
     pixels as the truth. `within_rate` counts proposals whose center is within `within_px`
     over the images where the marker is visible (a missed marker counts as a miss)."""
-    centers = (boxes[..., :2] + boxes[..., 2:]) / 2  # (N, C, 2)
-    true_centers = (true_boxes[..., :2] + true_boxes[..., 2:]) / 2
-    err = np.linalg.norm(centers - true_centers, axis=-1)  # (N, C); NaN where either is absent
+    from mowerlib.detect.metrics import center_errors
+
+    err = center_errors(boxes, true_boxes)  # (N, C) px; NaN where either is absent
     out = {}
     for k, name in enumerate(MARKER_NAMES):
         visible, hit = present[:, k], found[:, k] & present[:, k]

@@ -3,7 +3,8 @@
 Layouts: Label Studio YOLO (converter `convert_to_yolo`: classes.txt, notes.json, images/,
 labels/, file names prefixed by the upload hash), Label Studio COCO (`convert_to_coco`:
 result.json, images/, category ids from 0, boxes truncated to whole pixels), CVAT YOLO 1.1
-(docs.cvat.ai "YOLO": obj.names, obj.data, train.txt listing data/obj_train_data/NAME.jpg),
+(docs.cvat.ai "YOLO": obj.names, obj.data, train.txt; here the older exports' listing
+data/obj_train_data/NAME.jpg, the round-trip test the current obj_train_data/NAME.jpg),
 CVAT COCO 1.0 (annotations/instances_default.json, images/, category ids from 1) and
 Ultralytics (data.yaml, images/<split>/, labels/<split>/).
 """
@@ -213,20 +214,21 @@ def test_a_malformed_line_is_reported_with_file_and_line(tmp_path, fmt):
         import_export(tmp_path / "export", tmp_path / "ours")
 
 
-def test_broken_names_and_meta_files_name_file_and_line(tmp_path):
-    build_cvat_yolo(tmp_path / "a")
-    (tmp_path / "a" / "obj.data").write_text("classes = 2\ntrain data/train.txt\n")
-    with pytest.raises(LabelError, match=r"obj\.data, line 2: .*'key = value'"):
-        import_export(tmp_path / "a", tmp_path / "out_a")
-    build_label_studio_yolo(tmp_path / "b")
-    (tmp_path / "b" / "classes.txt").write_text("logo\n\nstop_button\n")
-    with pytest.raises(LabelError, match=r"classes\.txt, line 2: empty class name"):
-        import_export(tmp_path / "b", tmp_path / "out_b")
-    build_cvat_coco(tmp_path / "c")
-    path = tmp_path / "c" / "annotations" / "instances_default.json"
-    path.write_text(path.read_text().replace('"images": [', '"images": [,', 1))
-    with pytest.raises(LabelError, match=r"instances_default\.json, line \d+: not valid JSON"):
-        import_export(tmp_path / "c", tmp_path / "out_c")
+@pytest.mark.parametrize(
+    ("fmt", "file", "old", "new", "match"),
+    [
+        ("cvat-yolo", "obj.data", "train = ", "train ", r"obj\.data, line 2: .*'key = value'"),
+        ("label-studio-yolo", "classes.txt", "logo\n", "logo\n\n", r"classes\.txt, line 2: empty"),
+        ("cvat-coco", "annotations/instances_default.json", '"images": [', '"images": [,',
+         r"instances_default\.json, line \d+: not valid JSON"),
+    ],
+)  # fmt: skip
+def test_broken_names_and_meta_files_name_file_and_line(tmp_path, fmt, file, old, new, match):
+    BUILDERS[fmt](tmp_path / "export")
+    path = tmp_path / "export" / file
+    path.write_text(path.read_text().replace(old, new, 1))
+    with pytest.raises(LabelError, match=match):
+        import_export(tmp_path / "export", tmp_path / "ours")
 
 
 def test_classes_are_matched_by_name_and_a_missing_one_is_named(tmp_path):

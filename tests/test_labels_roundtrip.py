@@ -80,7 +80,7 @@ def test_cvat_round_trip_gives_exactly_the_corrected_boxes(reviewed, tmp_path):
     with zipfile.ZipFile(summary["cvat_yolo_zip"]) as zf:  # the person uploads it to CVAT ...
         zf.extractall(edit)
     assert (edit / "obj.names").read_text() == "stop_button\nlogo\n"
-    assert (edit / "train.txt").read_text().splitlines()[0] == "data/obj_train_data/photo_0000.jpg"
+    assert (edit / "train.txt").read_text().splitlines()[0] == "obj_train_data/photo_0000.jpg"
     # ... moves photo 0's stop button, redraws its logo, deletes photo 1's logo, adds a box to
     # photo 2; CVAT's YOLO 1.1 export writes '%.6f'
     edited = {

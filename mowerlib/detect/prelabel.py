@@ -266,10 +266,12 @@ def prelabel_folder(
     document_root: str | Path | None = None,
     review_n: int = 12,
     with_images: bool = True,
+    review_sheet_path: str | Path | None = None,
 ) -> dict:
     """Propose boxes for every photo and write them for review: `out/label_studio_tasks.json`
     (+ `label_studio_config.xml`), a CVAT YOLO 1.1 export `out/cvat_yolo_1.1/` (+ .zip), and
-    `out/review_sheet.png` (the first `review_n` photos, with confidences). Returns a summary."""
+    a review sheet of the first `review_n` photos with confidences (`review_sheet_path`, by
+    default `out/review_sheet.png`). Returns a summary, the proposals under "proposals"."""
     out = Path(out)
     proposals = propose_photos(photos, weights, fit)
     model_version = Path(weights).name if weights is not None else "colour-prelabeller"
@@ -282,8 +284,9 @@ def prelabel_folder(
     shown = range(min(review_n, len(proposals.images)))
     fitted = [proposals.fitted(i, (320, 180)) for i in shown]
     shown_scores = None if proposals.scores is None else proposals.scores[list(shown)]
+    sheet_path = review_sheet_path or out / "review_sheet.png"
     sheet = review_sheet(np.stack([f[0] for f in fitted]), np.stack([f[1] for f in fitted]),
-                         proposals.found[list(shown)], out / "review_sheet.png",
+                         proposals.found[list(shown)], sheet_path,
                          captions=[proposals.images[i].name for i in shown],
                          scores=shown_scores)  # fmt: skip
     return {

@@ -137,15 +137,15 @@ def write_cvat_yolo(
     data = out / "obj_train_data"
     data.mkdir(parents=True, exist_ok=True)
     (out / "obj.names").write_text("".join(f"{name}\n" for name in MARKER_NAMES))
-    (out / "obj.data").write_text(f"classes = {len(MARKER_NAMES)}\ntrain = data/train.txt\n"
-                                  "names = data/obj.names\nbackup = backup/\n")  # fmt: skip
+    (out / "obj.data").write_text(f"classes = {len(MARKER_NAMES)}\nnames = obj.names\n"
+                                  "train = train.txt\nbackup = backup/\n")  # fmt: skip
     listing = []
     for i, image in enumerate(images):
         image = Path(image)
         write_label_file(data / f"{image.stem}.txt", boxes_px[i], found[i], sizes[i])
         if with_images:
             shutil.copy2(image, data / image.name)
-        listing.append(f"data/obj_train_data/{image.name}\n")
+        listing.append(f"obj_train_data/{image.name}\n")  # as docs.cvat.ai lays it out
     (out / "train.txt").write_text("".join(listing))
     archive = out.parent / f"{out.name}.zip"  # not with_suffix: "yolo_1.1" has a dot
     with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:

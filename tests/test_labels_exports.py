@@ -308,3 +308,59 @@ def test_an_unknown_folder_says_what_each_format_needs(tmp_path):
     (tmp_path / "x" / "notes.txt").write_text("hello")
     with pytest.raises(LabelError, match=r"no known labelling export.*obj\.names \+ obj\.data"):
         detect_format(tmp_path / "x")
+
+
+def test_a_class_id_the_export_does_not_name_is_an_error(tmp_path):
+    build_label_studio_yolo(tmp_path / "export")
+    label = sorted((tmp_path / "export" / "labels").iterdir())[0]
+    label.write_text(label.read_text() + "7 0.5 0.5 0.1 0.1\n")
+    with pytest.raises(LabelError, match=r", line 4: .*class 7 is not one of the export's classes"):
+        import_export(tmp_path / "export", tmp_path / "ours")
+
+
+def test_a_zip_of_the_export_folder_itself_is_found(tmp_path):
+    names = build_label_studio_coco(tmp_path / "project-3-at-2026-12-15")
+    archive = tmp_path / "export.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for p in (tmp_path / "project-3-at-2026-12-15").rglob("*"):
+            zf.write(p, p.relative_to(tmp_path))  # one top folder inside the zip
+    report = import_export(archive, tmp_path / "ours")
+    assert report["format"] == "label-studio-coco"
+    assert set(_imported(tmp_path / "ours")) == set(names)
+
+
+def test_cli_import_names_the_format_and_the_split(tmp_path, capsys):
+    from mowerlib.cli import main
+
+    build_cvat_yolo(tmp_path / "export")
+    argv = ["dataset", "--import-from", str(tmp_path / "export"), "--out", str(tmp_path / "o"),
+            "--split", "0.5,0.5,0", "--seed", "2"]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "format: CVAT YOLO 1.1" in out and "fractions (0.5, 0.5, 0.0), seed 2" in out
+    assert "{'train': 2, 'val': 2}" in out
+    _malform(tmp_path / "export", "cvat-yolo")
+    assert main(argv) == 2
+    assert re.search(
+        r"error: .*frame_000001\.txt, line 2: .*expected 5 fields", capsys.readouterr().err
+    )
+
+
+def test_cli_prelabel_without_weights_uses_the_colour_prelabeller(tmp_path, capsys):
+    from mowerlib.cli import main
+
+    (tmp_path / "photos").mkdir()
+    for i in range(3):
+        _photo(tmp_path / "photos" / f"p{i}.jpg", i)
+    assert (
+        main(["prelabel", "--images", str(tmp_path / "photos"), "--out", str(tmp_path / "r")]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "proposed by colour for 3 photos" in out and "cvat_yolo_1.1.zip" in out
+    tasks = json.loads((tmp_path / "r" / "label_studio_tasks.json").read_text())
+    assert [t["data"]["image"] for t in tasks] == [
+        f"/data/local-files/?d=photos/p{i}.jpg" for i in range(3)
+    ]
+    assert (tmp_path / "r" / "review_sheet.png").exists()
+    report = import_export(tmp_path / "r" / "cvat_yolo_1.1.zip", tmp_path / "back")
+    assert report["format"] == "cvat-yolo" and sum(report["counts"].values()) == 3

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
-from mowerlib.detect.labels import SPLITS, write_data_yaml, write_label_file
+from mowerlib.detect.labels import SPLITS, split_counts, write_data_yaml, write_label_file
 from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.sim.field import FieldRenderer, FieldStyleConfig
 from mowerlib.sim.render import SimRenderer
@@ -142,9 +142,7 @@ def make_dataset(
     config = config or DatasetConfig()
     geometry_config = geometry_config or GeometryConfig()
     out = Path(out)
-    fractions = np.asarray(config.split_fractions, dtype=float)
-    counts = np.floor(fractions / fractions.sum() * n).astype(int)
-    counts[0] += n - counts.sum()
+    counts = split_counts(n, config.split_fractions)
     size = (geometry_config.image_width, geometry_config.image_height)
     suffix = ".png" if style == "sim" else ".jpg"
     children = np.random.SeedSequence(seed).spawn(len(SPLITS) + 1)

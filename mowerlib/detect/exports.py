@@ -41,6 +41,7 @@ from mowerlib.detect.labels import (
     read_label_file,
     read_names_file,
     read_obj_data,
+    split_counts,
     write_data_yaml,
     write_label_file,
 )
@@ -81,7 +82,9 @@ class ExportItem:
     size: tuple[int, int] | None = None  # (W, H) the COCO file states
     where: str = ""  # the COCO line that states the image, for errors
 
-    def labels(self, size: tuple[int, int], remap: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    def labels(
+        self, size: tuple[int, int], remap: dict[int, int], names: dict[int, str]
+    ) -> tuple[np.ndarray, np.ndarray]:
         if self.boxes_px is not None:
             if self.size is not None and tuple(self.size) != tuple(size):
                 raise LabelError(f"{self.where}: states {self.size[0]}×{self.size[1]}, but "
@@ -89,7 +92,7 @@ class ExportItem:
             return self.boxes_px.copy(), self.present.copy()
         if self.label_file is None:
             return np.full((2, 4), np.nan), np.zeros(2, bool)
-        return read_label_file(self.label_file, size, remap)
+        return read_label_file(self.label_file, size, remap, names)
 
 
 @dataclass
@@ -226,8 +229,10 @@ def _read_label_studio_yolo(root: Path, image_dir: Path | None) -> LabelledExpor
         if from_notes != names:
             raise LabelError(f"{notes}: categories {from_notes} disagree with {names_file}: "
                              f"{names}; re-export from Label Studio")  # fmt: skip
-    folder = root / "images" if (root / "images").is_dir() else image_dir
-    if folder is None:
+    folder = root / "images"
+    if image_dir is not None and not (folder.is_dir() and _images_in(folder)):
+        folder = image_dir  # an export without the photos
+    if not folder.is_dir():
         raise LabelError(f"{root}: no images/ folder; export with images or pass image_dir")
     items = [ExportItem(p, None, root / "labels" / f"{p.stem}.txt") for p in _images_in(folder)]
     return LabelledExport("label-studio-yolo", root, names, class_remap(names, str(names_file)),
@@ -295,6 +300,9 @@ def read_export(
 ) -> LabelledExport:
     """Read a labelling export's index: its format, classes and photos (labels read later)."""
     root = Path(source)
+    entries = [p for p in root.iterdir() if not p.name.startswith(".")] if root.is_dir() else []
+    if len(entries) == 1 and entries[0].is_dir() and entries[0].name not in ("images", "labels"):
+        root = entries[0]  # a zip of the export's folder, not of its contents
     fmt = detect_format(root) if format == "auto" else format
     if fmt not in FORMATS:
         raise ValueError(f"format must be 'auto' or one of {list(FORMATS)}, got {format!r}")
@@ -312,15 +320,9 @@ def _assign_splits(export: LabelledExport, fractions, seed: int) -> list[str]:
     if export.has_splits:
         return [item.split or "train" for item in export.items]
     n = len(export.items)
-    fractions = np.asarray(fractions, float)
-    if fractions.shape != (3,) or (fractions < 0).any() or fractions.sum() <= 0:
-        raise ValueError(f"split fractions must be 3 non-negative numbers (train, val, test), "
-                         f"got {tuple(fractions)}")  # fmt: skip
-    counts = np.floor(fractions / fractions.sum() * n).astype(int)
-    counts[0] += n - counts.sum()
     order = np.random.default_rng(seed).permutation(n)
     splits = np.empty(n, object)
-    splits[order] = np.repeat(SPLITS, counts)
+    splits[order] = np.repeat(SPLITS, split_counts(n, fractions))
     return list(splits)
 
 
@@ -361,7 +363,7 @@ def import_export(
         if bgr is None:
             raise LabelError(f"{item.image}: not a readable image")
         source_size = (bgr.shape[1], bgr.shape[0])
-        boxes, present = item.labels(source_size, export.remap)  # validates every line
+        boxes, present = item.labels(source_size, export.remap, export.names)  # checks each line
         transform = fit_transform(source_size, size, fit)
         refit += transform.window != source_size
         boxes, present, lost = fit_boxes(boxes, present, transform)

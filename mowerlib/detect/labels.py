@@ -27,6 +27,7 @@ __all__ = [
     "class_remap",
     "read_names_file",
     "read_obj_data",
+    "split_counts",
     "write_label_file",
     "read_label_file",
     "write_data_yaml",
@@ -60,11 +61,15 @@ def write_label_file(
 
 
 def read_label_file(
-    path: Path, size: tuple[int, int], remap: dict[int, int] | None = None
+    path: Path,
+    size: tuple[int, int],
+    remap: dict[int, int] | None = None,
+    names: dict[int, str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read a label file → boxes (2, 4) in pixels (NaN where absent), present (2,) bool.
 
-    `remap` maps a foreign dataset's class ids to ours; classes not in it are skipped.
+    `remap` maps a foreign dataset's class ids to ours; classes not in it are skipped, but
+    with `names` (the export's classes) an id that names no class is an error.
     Raises `LabelError` naming the file and line for anything malformed.
     """
     w, h = size
@@ -83,6 +88,8 @@ def read_label_file(
             cx, cy, bw, bh = (float(f) for f in fields[1:])
         except ValueError:
             raise LabelError(f"{where}: class must be an integer and cx cy w h numbers") from None
+        if names is not None and cls not in names:
+            raise LabelError(f"{where}: class {cls} is not one of the export's classes {names}")
         if remap is not None:
             if cls not in remap:
                 continue  # a class we do not use (e.g. 'mower')
@@ -147,6 +154,18 @@ def read_obj_data(path: Path) -> dict[str, str]:
         key, value = (s.strip() for s in text.split("=", 1))
         values[key] = value
     return values
+
+
+def split_counts(n: int, fractions) -> np.ndarray:
+    """Images per split (train, val, test) for n images: floor of each fraction's share, the
+    remainder to train."""
+    fractions = np.asarray(fractions, float)
+    if fractions.shape != (3,) or (fractions < 0).any() or fractions.sum() <= 0:
+        raise ValueError(f"split fractions must be 3 non-negative numbers (train, val, test), "
+                         f"got {tuple(fractions)}")  # fmt: skip
+    counts = np.floor(fractions / fractions.sum() * n).astype(int)
+    counts[0] += n - counts.sum()
+    return counts
 
 
 def write_data_yaml(root: Path, extra: dict | None = None) -> Path:

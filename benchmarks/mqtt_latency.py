@@ -49,10 +49,10 @@ def percentiles(values_ms: np.ndarray) -> dict:
 
 
 def run_phase(broker, mower_id: str, seconds: float, rate_hz: float) -> dict:
-    node = MowerNode(broker.endpoint("mower"),
+    node = MowerNode(broker.endpoint("mower", mower_id),
                      MowerNodeConfig(mower_id=mower_id, mode="realtime",
                                      reality=REALITY_PRESETS["ideal"])).start()  # fmt: skip
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("controller", mower_id)}
     with tempfile.TemporaryDirectory() as tmp:
         tick_log = Path(tmp) / "ticks.txt"
         cmd = [sys.executable, "-m", "mowerlib.mqtt.controller", "--broker", broker.address,

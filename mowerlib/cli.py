@@ -287,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(func=_cmd_evaluate)
 
     from mowerlib.mqtt.dock import add_dock_arguments, main_dock
-    from mowerlib.mqtt.node import add_mower_arguments, main_mower
+    from mowerlib.mqtt.mower_cli import add_mower_arguments, main_mower
 
     mower = sub.add_parser("mower", help="the virtual mower node (MQTT)")
     add_mower_arguments(mower)

@@ -60,7 +60,7 @@ class Observer:
     """A read-only client (the `observer` user) that keeps the last payload per topic."""
 
     def __init__(self, broker, topic):
-        e = broker.endpoint("observer")
+        e = broker.endpoint("observer")  # client id "observer", whatever it asks for
         self.last = {}
         self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, protocol=mqtt.MQTTv5)
         self.client.username_pw_set(e.username, e.password)
@@ -81,7 +81,7 @@ class Observer:
 
 def controller_process(broker, mower_id, tmp_path, v=0.1, omega=0.0):
     """`python -m mowerlib.mqtt.controller`: a controller sending (v, ω) at 5 Hz."""
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("controller", mower_id)}
     out = open(tmp_path / f"controller-{mower_id}.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
         [sys.executable, "-m", "mowerlib.mqtt.controller", "--broker", broker.address,
@@ -102,14 +102,15 @@ def stops(node, after=-math.inf):
 
 def realtime_node(broker, mower_id):
     config = MowerNodeConfig(mower_id=mower_id, mode="realtime", reality=IDEAL)
-    return MowerNode(broker.endpoint("mower"), config).start()
+    return MowerNode(broker.endpoint("mower", mower_id), config).start()
 
 
 # ---------------------------------------------------------------------- end to end
 def test_controller_to_mower_and_state_back(broker):
     reality = load_reality("default")
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="e2e", mode="lockstep"))
-    with node, ControllerClient(broker.endpoint("controller"), "e2e") as ctl:
+    node = MowerNode(broker.endpoint("mower", "e2e"),
+                     MowerNodeConfig(mower_id="e2e", mode="lockstep"))  # fmt: skip
+    with node, ControllerClient(broker.endpoint("controller", "e2e"), "e2e") as ctl:
         ctl.sim_reset(1, (0.05, -0.1, 0.2), 11, reality)
         state = ctl.states.get(timeout=3)
         assert (state.event, state.trial, state.pose) == ("reset", 1, (0.05, -0.1, 0.2))
@@ -209,9 +210,11 @@ def test_broker_outage_stops_mower_and_both_sides_reconnect(tmp_path):
             assert wait_until(lambda: len(applies(node, t_up)) >= 3, 5.0), "no reconnect"
             assert node.connected.is_set() and not node.stopped
             after = applies(node, t_down)
-            # no command from before the outage is applied after it
+            # no command from before the outage is applied after it: the reconnected
+            # controller drives in a new session, numbered from 1, from the mower's stop
             assert all(e.sent_at >= t_up for e in after)
-            assert all(e.session == before.session and e.seq > before.seq for e in after)
+            assert all(e.session != before.session for e in after) and after[0].seq == 1
+            assert len({e.session for e in after}) == 1
         finally:
             proc.kill()
             node.close()
@@ -243,20 +246,32 @@ def test_sigstop_controller_backlog_is_rejected_as_stale(broker, tmp_path):
 
 
 # ---------------------------------------------------------------------- bad input
-def mosquitto_pub(broker, user, topic, payload, password=None):
+def mosquitto_pub(broker, role, mower_id, topic, payload, password=None, *options):
+    """`mosquitto_pub` as the `role` user of `mower_id` (`observer`: any mower)."""
+    user = broker.endpoint(role, mower_id).username
     path = broker.dir / "payload.bin"
     path.write_bytes(payload if isinstance(payload, bytes) else payload.encode())
     return subprocess.run(
         [find_mosquitto("mosquitto_pub"), "-h", broker.host, "-p", str(broker.port),
          "-u", user, "-P", password or broker.passwords[user], "-V", "mqttv5",
-         "-t", topic, "-f", str(path)],
+         "-t", topic, "-f", str(path), *options],
         capture_output=True, text=True, timeout=10,
     )  # fmt: skip
 
 
+def announce(broker, mower_id, session, status="online"):
+    """What a controller does on connect: its session in a retained status."""
+    payload = json.dumps({"schema": 2, "role": "controller", "status": status,
+                          "client": f"controller-{mower_id}", "session": session,
+                          "sent_at": time.time()})  # fmt: skip
+    topic = f"mower/{mower_id}/status/controller"
+    run = mosquitto_pub(broker, "controller", mower_id, topic, payload, None, "-r", "-q", "1")
+    assert run.returncode == 0, run.stderr
+
+
 def command(seq, v=0.1, omega=0.0, session="cli1", sent_at=None, **extra):
     fields = {
-        "schema": 1,
+        "schema": 2,
         "session": session,
         "seq": seq,
         "sent_at": time.time() if sent_at is None else sent_at,
@@ -268,45 +283,61 @@ def command(seq, v=0.1, omega=0.0, session="cli1", sent_at=None, **extra):
 
 
 def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="bad", mode="lockstep",
-                                                                reality=IDEAL))  # fmt: skip
+    node = MowerNode(broker.endpoint("mower", "bad"),
+                     MowerNodeConfig(mower_id="bad", mode="lockstep", reality=IDEAL))  # fmt: skip
     node.start()
     topic = "mower/bad/cmd"
+    announce(broker, "bad", "cli1")
+    assert wait_until(lambda: node.sessions.current == "cli1")
+
+    def pub(payload, role="controller", to=topic, **kw):
+        return mosquitto_pub(broker, role, "bad", to, payload, **kw)
+
+    def stepped(n):  # wait for the drive's n-th step, not for a counter set beside it
+        return wait_until(lambda: len(node.drive.trajectory) == n)
+
     try:
         cases = [
             ("{not json", "malformed_json"),
             (command(1)[:-1], "malformed_json"),
             (b"\xff\xfe\x00garbage", "not_utf8"),
-            ('{"schema": 1, "session": "cli1", "seq": 1, "v": 0.1}', "missing_fields"),
+            ('{"schema": 2, "session": "cli1", "seq": 1, "v": 0.1}', "missing_fields"),
             (command(1, turbo=True), "unknown_fields"),
             (command(1).replace('"v": 0.1', '"v": NaN'), "not_finite"),
             (command(1).replace('"v": 0.1', '"v": Infinity'), "not_finite"),
             (command(1).replace('"omega": 0.0', '"omega": 1e999'), "not_finite"),
             (command(1, v="fast"), "bad_type"),
             ("[0.1, 0.0]", "not_object"),
-            (command(1, schema=2), "bad_schema_version"),
+            (command(1, schema=1), "bad_schema_version"),
+            (command(1, schema=2.0), "bad_schema_version"),
+            (command(1, session="cli1\n"), "bad_value"),
+            (command(1, sent_at=0).replace('"sent_at": 0', '"sent_at": ' + "9" * 400),
+             "number_too_long"),  # fmt: skip
+            (command(1, session="other"), "unknown_session"),
+            (command(2**53), "seq_jump"),
             (command(1, session="x" * 2000), "too_large"),  # below the broker's limit
             (command(1, sent_at=time.time() - 10), "stale"),
             (command(1, sent_at=time.time() + 10), "from_future"),
         ]
         for payload, reason in cases:
             before = node.rejected[reason]
-            assert mosquitto_pub(broker, "controller", topic, payload).returncode == 0
+            assert pub(payload).returncode == 0
             assert wait_until(lambda r=reason, b=before: node.rejected[r] == b + 1), reason
         assert node.accepted == 0 and node.drive.pose == (0.0, 0.0, 0.0)
         assert len(node.drive.trajectory) == 1  # not one simulation step
+        assert node.callback_errors == []  # every one a rejection with a reason
 
         # a valid command moves one step; the same sequence number again does nothing
-        assert mosquitto_pub(broker, "controller", topic, command(5)).returncode == 0
-        assert wait_until(lambda: node.accepted == 1)
-        assert mosquitto_pub(broker, "controller", topic, command(5)).returncode == 0
+        assert pub(command(5)).returncode == 0
+        assert stepped(2) and node.accepted == 1
+        assert pub(command(5)).returncode == 0
         assert wait_until(lambda: node.rejected["replayed"] == 1)
         assert len(node.drive.trajectory) == 2
 
         # out of range: clamped to the limits, counted as clamped
         pose = node.drive.pose
-        assert mosquitto_pub(broker, "controller", topic, command(6, 50.0, -9.0)).returncode == 0
-        assert wait_until(lambda: node.clamped == 1)
+        assert pub(command(6, 50.0, -9.0)).returncode == 0
+        assert stepped(3) and node.clamped == 1
         moved = math.dist(pose[:2], node.drive.pose[:2])
         assert moved <= V_MAX * DT + 1e-12 and moved > 0.9 * V_MAX * DT
         assert abs(node.drive.pose[2] - pose[2]) <= OMEGA_MAX * DT + 1e-12
@@ -315,30 +346,35 @@ def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
         # the broker refuses: a user without the right, a topic the ACL denies, a bad
         # password; none reaches the mower, each is in the broker's log
         steps = len(node.drive.trajectory)
-        assert mosquitto_pub(broker, "observer", topic, command(7)).returncode == 0
-        assert mosquitto_pub(broker, "controller", "mower/bad/state", "{}").returncode == 0
-        assert mosquitto_pub(broker, "mower", topic, command(8)).returncode == 0
-        refused = mosquitto_pub(broker, "controller", topic, command(9), password="wrong")
+        assert pub(command(7), role="observer").returncode == 0
+        assert pub("{}", to="mower/bad/state").returncode == 0
+        assert pub(command(8), role="mower").returncode == 0
+        refused = pub(command(9), password="wrong")
         assert refused.returncode != 0 and "not authori" in refused.stderr.lower()
-        huge = mosquitto_pub(broker, "controller", topic, command(10, session="x" * 20000))
-        assert wait_until(lambda: {("observer", topic), ("controller", "mower/bad/state"),
-                                   ("mower", topic)} <= {(u, t) for u, _, t in
-                                                         broker.denied_publishes()})  # fmt: skip
+        huge = pub(command(10, session="x" * 20000))
+        refusals = {("observer", topic), ("controller-bad", "mower/bad/state"),
+                    ("mower-bad", topic)}  # fmt: skip
+        assert wait_until(lambda: refusals <= {(u, t) for u, _, t in broker.denied_publishes()})
         assert broker.denied_counts()["not_authorised"] >= 1
         time.sleep(0.2)  # the 20 kB one is above the broker's packet limit: dropped there
         assert huge.returncode in (0, 1) and node.rejected["too_large"] == 1
         assert len(node.drive.trajectory) == steps and node.accepted == 2
 
         # estop: garbage on the estop topic still stops (when in doubt, stop); it latches
-        assert mosquitto_pub(broker, "controller", "mower/bad/estop", "stop!").returncode == 0
+        assert pub("stop!", to="mower/bad/estop").returncode == 0
         assert wait_until(lambda: node.estop and node.rejected["malformed_json"] == 3)
-        assert mosquitto_pub(broker, "controller", topic, command(11)).returncode == 0
+        assert pub(command(11)).returncode == 0
         assert wait_until(lambda: node.rejected["estop_latched"] == 1)
-        release = json.dumps({"schema": 1, "action": "release", "sent_at": time.time()})
-        assert mosquitto_pub(broker, "controller", "mower/bad/estop", release).returncode == 0
+        release = json.dumps({"schema": 2, "action": "release", "sent_at": time.time()})
+        # the controller has no right to release (the broker refuses), the operator has
+        assert pub(release, to="mower/bad/estop/release").returncode == 0
+        assert wait_until(lambda: ("controller-bad", "mower/bad/estop/release") in
+                          {(u, t) for u, _, t in broker.denied_publishes()})  # fmt: skip
+        assert node.estop
+        assert pub(release, role="operator", to="mower/bad/estop/release").returncode == 0
         assert wait_until(lambda: not node.estop) and node.stopped
-        assert mosquitto_pub(broker, "controller", topic, command(12)).returncode == 0
-        assert wait_until(lambda: node.accepted == 3 and not node.stopped)
+        assert pub(command(12)).returncode == 0
+        assert stepped(4) and node.accepted == 3 and not node.stopped
 
         # every rejection was logged with its reason, and rides in the state's counts
         assert sum(node.rejected.values()) == len(cases) + 3
@@ -348,11 +384,17 @@ def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
 
 
 def test_rejections_are_logged_with_their_reason(broker, caplog):
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="logs", mode="lockstep"))
-    with node, caplog.at_level("WARNING", logger="mowerlib.mqtt.node"):
-        assert mosquitto_pub(broker, "controller", "mower/logs/cmd", "{oops").returncode == 0
-        assert wait_until(lambda: node.rejected["malformed_json"] == 1)
-    assert any("rejected" in r.message and "malformed_json" in r.message for r in caplog.records)
+    node = MowerNode(broker.endpoint("mower", "logs"),
+                     MowerNodeConfig(mower_id="logs", mode="lockstep"))  # fmt: skip
+    with node, caplog.at_level("WARNING", logger="mowerlib.mqtt.mower_cli"):
+        for _ in range(30):  # a flood: every one counted, the log says it once a second
+            run = mosquitto_pub(broker, "controller", "logs", "mower/logs/cmd", "{oops")
+            assert run.returncode == 0
+        assert wait_until(lambda: node.rejected["malformed_json"] == 30, 10)
+    lines = [r.message for r in caplog.records if "malformed_json" in r.message]
+    assert lines and all("rejected" in line for line in lines)
+    assert len(lines) <= 1 + 30 * 0.05 + 10  # far fewer lines than messages (≈ 1 per second)
+    assert len(lines) < 30
 
 
 class FlakyDrive(SimulatedDrive):
@@ -370,12 +412,14 @@ class FlakyDrive(SimulatedDrive):
 
 
 def test_an_exception_in_a_callback_does_not_end_the_network_thread(broker):
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="flaky", mode="lockstep"),
-                     drive=FlakyDrive())  # fmt: skip
-    with node, ControllerClient(broker.endpoint("controller"), "flaky") as ctl:
+    node = MowerNode(broker.endpoint("mower", "flaky"),
+                     MowerNodeConfig(mower_id="flaky", mode="lockstep"), drive=FlakyDrive())
+    with node, ControllerClient(broker.endpoint("controller", "flaky"), "flaky") as ctl:
+        assert wait_until(lambda: node.sessions.current == ctl.session)
         ctl.send(0.1, 0.0)
         assert wait_until(lambda: node.callback_errors)
         assert isinstance(node.callback_errors[0], OSError) and node.stop_reason == "drive_error"
+        assert node.accepted == 0 and node.rejected["drive_error"] == 1  # the drive refused
         ctl.send(0.1, 0.0)  # the same paho thread still serves the next message
         assert wait_until(lambda: len(node.drive.trajectory) == 2)
         assert node.drive.pose[1] == pytest.approx(0.02)
@@ -385,7 +429,8 @@ def test_clean_close_sends_zero_then_offline(broker):
     observer = Observer(broker, "mower/clean/status/#")
     node = realtime_node(broker, "clean")
     try:
-        ctl = ControllerClient(broker.endpoint("controller"), "clean").connect()
+        ctl = ControllerClient(broker.endpoint("controller", "clean"), "clean").connect()
+        assert wait_until(lambda: node.sessions.current == ctl.session)
         stop = threading.Event()
         ticks = ctl.run(lambda tick: (0.2, 0.3), stop, max_ticks=3)
         assert ticks == 3 and wait_until(lambda: len(applies(node)) == 3)
@@ -404,14 +449,14 @@ def test_clean_close_sends_zero_then_offline(broker):
 
 
 def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["mower"]}
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("mower", "cli")}
     run = subprocess.Popen(
-        [sys.executable, "-m", "mowerlib.mqtt.node", "--broker", broker.address, "--id", "cli",
-         "--mode", "lockstep", "--reality", "ideal"],
+        [sys.executable, "-m", "mowerlib.mqtt.mower_cli", "--broker", broker.address, "--id", "cli",
+         "--mode", "lockstep", "--reality", "ideal", "--state-file", str(tmp_path / "s.json")],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:
-        with ControllerClient(broker.endpoint("controller"), "cli") as ctl:
+        with ControllerClient(broker.endpoint("controller", "cli"), "cli") as ctl:
             assert wait_until(lambda: ctl.mower_status is not None
                               and ctl.mower_status.status == "online", 5)  # fmt: skip
             ctl.send(0.1, 0.0)
@@ -439,7 +484,7 @@ def approach_video(tmp_path):
 
 
 def run_dock(broker, mower_id, video, agent):
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["controller"]}
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("controller", mower_id)}
     return subprocess.run(
         [sys.executable, "-m", "mowerlib.mqtt.dock", "--camera", str(video), "--broker",
          broker.address, "--id", mower_id, "--detector", "color", "--agent", agent,
@@ -450,8 +495,8 @@ def run_dock(broker, mower_id, video, agent):
 
 def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
     video = approach_video(tmp_path)
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="dock", mode="lockstep",
-                                                                reality=IDEAL))  # fmt: skip
+    node = MowerNode(broker.endpoint("mower", "dock"),
+                     MowerNodeConfig(mower_id="dock", mode="lockstep", reality=IDEAL))
     with node:
         run = run_dock(broker, "dock", video, "p-controller")
         assert run.returncode == 0, run.stdout + run.stderr
@@ -469,8 +514,8 @@ def test_dock_loads_an_agent_checkpoint(broker, tmp_path):
     docking = DockingConfig()
     network = QNetwork(docking.action_array, np.zeros(12), np.ones(12))  # untrained
     checkpoint = Policy(network, docking).save(tmp_path / "agent.pt")
-    node = MowerNode(broker.endpoint("mower"), MowerNodeConfig(mower_id="agent", mode="lockstep",
-                                                                reality=IDEAL))  # fmt: skip
+    node = MowerNode(broker.endpoint("mower", "agent"),
+                     MowerNodeConfig(mower_id="agent", mode="lockstep", reality=IDEAL))
     with node:
         run = run_dock(broker, "agent", approach_video(tmp_path), str(checkpoint))
         assert "dock: stopped after" in run.stdout, run.stdout + run.stderr
@@ -481,17 +526,18 @@ def test_dock_loads_an_agent_checkpoint(broker, tmp_path):
     assert all((e.v, e.omega) in table for e in commands[:-1])  # the agent's own actions
 
 
-def test_rig_against_an_external_broker_and_a_node_in_another_process(broker):
-    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.passwords["mower"]}
+def test_rig_against_an_external_broker_and_a_node_in_another_process(broker, tmp_path):
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("mower", "far")}
     node = subprocess.Popen(
-        [sys.executable, "-m", "mowerlib.mqtt.node", "--broker", broker.address, "--id", "far",
-         "--mode", "lockstep", "--watchdog", "2", "--max-age", "1"],
+        [sys.executable, "-m", "mowerlib.mqtt.mower_cli", "--broker", broker.address, "--id", "far",
+         "--mode", "lockstep", "--watchdog", "2", "--max-age", "1",
+         "--state-file", str(tmp_path / "far.json")],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     reality = load_reality("default")
     pose, seed = (-0.1, 0.1, math.radians(-20)), 42
     try:
-        rig = LockstepRig.for_broker(broker.address, broker.passwords["controller"],
+        rig = LockstepRig.for_broker(broker.address, broker.password("controller", "far"),
                                      mower_id="far")  # fmt: skip
         with rig:
             status = lambda: rig.controller.mower_status  # noqa: E731

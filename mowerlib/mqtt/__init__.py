@@ -1,40 +1,56 @@
 """The MQTT link between the controller and the mower (paho-mqtt 2.x, MQTT v5, Mosquitto).
 
-- `schema`: topics, versioned JSON messages, strict validation, clamping, replay/stale checks
+- `schema`: topics, versioned JSON messages, strict validation
+- `commands`: the session table, sequence and age checks, velocity limits
 - `controller`: the controller's client (5 Hz drift-free commands, Last Will, clean stop)
-- `node`: the virtual mower node with its watchdog and estop (`mowerlib mower`)
+- `node`: the virtual mower node with its watchdog and persisted estop (`mowerlib mower`)
+- `nodestate`: the node's state file (estop latch, sessions seen), written atomically
 - `drive`: the motor-driver interface and the simulated drive
-- `broker`: a secured Mosquitto started from a config written at run time
+- `broker`: a secured Mosquitto (per-mower users, optional TLS) started from a config
+  written at run time
 - `lockstep`: closed-loop trials over MQTT, identical to the in-process runner
 - `dock`: the controller against a real camera and mower (`mowerlib dock`)
 
-Modules import paho lazily, so `import mowerlib.mqtt` works without it.
+The mower side (`node`, `schema`, `commands`, `drive`, `transport`) imports paho and the
+standard library only; the simulator is imported where a virtual mower is built. Names here
+load on first use (PEP 562), so `import mowerlib.mqtt.node` pulls in nothing else.
 """
 
-from mowerlib.mqtt.broker import MosquittoBroker, MosquittoNotFound
-from mowerlib.mqtt.controller import ControllerClient
-from mowerlib.mqtt.drive import MotorDriver, SimulatedDrive, make_simulated_mower
-from mowerlib.mqtt.lockstep import LockstepError, LockstepRig, run_closed_loop_mqtt
-from mowerlib.mqtt.node import MowerNode, MowerNodeConfig, add_mower_arguments, main_mower
-from mowerlib.mqtt.schema import Topics, VelocityLimits
-from mowerlib.mqtt.transport import MqttEndpoint, parse_broker
+import importlib
 
-__all__ = [
-    "MosquittoBroker",
-    "MosquittoNotFound",
-    "ControllerClient",
-    "MotorDriver",
-    "SimulatedDrive",
-    "make_simulated_mower",
-    "LockstepError",
-    "LockstepRig",
-    "run_closed_loop_mqtt",
-    "MowerNode",
-    "MowerNodeConfig",
-    "add_mower_arguments",
-    "main_mower",
-    "Topics",
-    "VelocityLimits",
-    "MqttEndpoint",
-    "parse_broker",
-]
+_EXPORTS = {
+    "MosquittoBroker": "broker",
+    "MosquittoNotFound": "broker",
+    "ControllerClient": "controller",
+    "send_estop": "controller",
+    "MotorDriver": "drive",
+    "SimulatedDrive": "drive",
+    "make_simulated_mower": "drive",
+    "LockstepError": "lockstep",
+    "LockstepRig": "lockstep",
+    "run_closed_loop_mqtt": "lockstep",
+    "MowerNode": "node",
+    "MowerNodeConfig": "node",
+    "add_mower_arguments": "mower_cli",
+    "main_mower": "mower_cli",
+    "Topics": "schema",
+    "VelocityLimits": "commands",
+    "MqttEndpoint": "transport",
+    "TlsConfig": "transport",
+    "parse_broker": "transport",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'mowerlib.mqtt' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mowerlib.mqtt.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,17 +1,25 @@
 """A secured Mosquitto for tests, benchmarks and `evaluate --transport mqtt`.
 
 Like Mosquitto's own `test/mosq_test.py`, the broker's config is written at run time in a
-temporary folder: one listener on 127.0.0.1 at a free port, no anonymous clients, a password
-file made with `mosquitto_passwd -b`, an ACL, a packet size limit and no persistence. The
-broker logs at debug level to a file, so denied publishes can be counted afterwards.
+temporary folder: one listener on 127.0.0.1 at a free port (plain TCP, or TLS with a CA and
+a server certificate made here by `openssl`), no anonymous clients, a password file made
+with `mosquitto_passwd -b`, an ACL, a packet size limit and no persistence. The broker logs
+at debug level to a file, so denied publishes can be counted afterwards.
 
-The ACL, for every mower id (`+`):
+One set of credentials per mower: `add_mower(id)` (or `endpoint(role, id)`, which adds the
+mower when it is new) writes the users `controller-<id>`, `operator-<id>` and `mower-<id>`,
+each allowed only its own mower's topics, and reloads the broker (SIGHUP):
 
 | user | may write | may read |
 |---|---|---|
-| controller | cmd, sim, estop, status/controller | state, status/# |
-| mower | state, status/mower | cmd, sim, estop, status/# |
+| controller-<id> | cmd, sim, estop, status/controller | state, status/# |
+| operator-<id> | estop, estop/release | state, status/# |
+| mower-<id> | state, status/mower | cmd, sim, estop, estop/release, status/# |
 | observer | — | mower/# |
+
+`use_username_as_clientid`: the broker replaces every client id by the user name, so a
+connection can only ever displace another of the same user (never the node's or the
+controller's from the observer's account), and each user has one connection at a time.
 
 `stop()` then `start()` brings the broker back on the same port (the outage test).
 """
@@ -30,38 +38,107 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from mowerlib.mqtt.transport import MqttEndpoint
+from mowerlib.mqtt.schema import check_mower_id
+from mowerlib.mqtt.transport import MqttEndpoint, TlsConfig
 
-__all__ = ["MosquittoBroker", "MosquittoNotFound", "find_mosquitto", "ROLES"]
+__all__ = ["MosquittoBroker", "MosquittoNotFound", "find_mosquitto", "ROLES", "mower_acl",
+           "user_name", "make_test_ca"]  # fmt: skip
 
-ROLES = ("controller", "mower", "observer")
+ROLES = ("controller", "operator", "mower", "observer")
+MOWER_ROLES = ("controller", "operator", "mower")  # one user per mower each
 APT_HINT = "install it with: apt-get install -y mosquitto mosquitto-clients"
 MAX_PACKET_BYTES = 8192  # the broker drops anything larger; the mower's own limit is lower
 
-ACL = """\
-user controller
-topic write mower/+/cmd
-topic write mower/+/sim
-topic write mower/+/estop
-topic write mower/+/status/controller
-topic read mower/+/state
-topic read mower/+/status/#
 
-user mower
-topic read mower/+/cmd
-topic read mower/+/sim
-topic read mower/+/estop
-topic read mower/+/status/#
-topic write mower/+/state
-topic write mower/+/status/mower
+def user_name(role: str, mower_id: str | None = None) -> str:
+    """The broker user of `role` for `mower_id` (`observer` is one user for all mowers)."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    if role == "observer":
+        return "observer"
+    if mower_id is None:
+        raise ValueError(f"the {role} user belongs to one mower: give its mower id")
+    return f"{role}-{check_mower_id(mower_id)}"
 
-user observer
-topic read mower/#
+
+def mower_acl(mower_id: str) -> str:
+    """The ACL entries of one mower's three users (Mosquitto `acl_file` syntax)."""
+    root = f"mower/{check_mower_id(mower_id)}"
+    return f"""\
+user controller-{mower_id}
+topic write {root}/cmd
+topic write {root}/sim
+topic write {root}/estop
+topic write {root}/status/controller
+topic read {root}/state
+topic read {root}/status/#
+
+user operator-{mower_id}
+topic write {root}/estop
+topic write {root}/estop/release
+topic read {root}/state
+topic read {root}/status/#
+
+user mower-{mower_id}
+topic read {root}/cmd
+topic read {root}/sim
+topic read {root}/estop
+topic read {root}/estop/release
+topic read {root}/status/#
+topic write {root}/state
+topic write {root}/status/mower
+
 """
+
+
+OBSERVER_ACL = "user observer\ntopic read mower/#\n\n"
 
 _DENIED_RE = re.compile(r"Denied PUBLISH from (\S+) \(d\d, q\d, r\d, m\d+, '([^']*)'")
 _NOT_AUTH_RE = re.compile(r"Client (\S+) disconnected, not authori[sz]ed")
 _CONNECTED_RE = re.compile(r"New client connected from \S+ as (\S+) \(.*u'([^']*)'\)")
+
+
+def make_test_ca(folder: Path, host: str = "127.0.0.1", names: tuple[str, ...] = ("localhost",),
+                 days: int = 2) -> dict[str, Path]:  # fmt: skip
+    """A CA and a server certificate for `host` (an IP or a DNS name) and `names`, made with
+    `openssl`: {"ca": ..., "cert": ..., "key": ..., "ca-key": ...}. Throw-away for tests;
+    `mowerlib.mqtt.deploy` makes a station's (whose CA key then leaves the station)."""
+    import ipaddress
+
+    openssl = shutil.which("openssl")
+    if openssl is None:
+        raise RuntimeError("openssl not found; install it with: apt-get install -y openssl")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = {k: folder / f"{k}.pem" for k in ("ca", "ca-key", "cert", "key", "csr")}
+
+    def san(name: str) -> str:
+        try:
+            ipaddress.ip_address(name)
+            return f"IP:{name}"
+        except ValueError:
+            return f"DNS:{name}"
+
+    ext = folder / "server.ext"
+    ext.write_text(f"subjectAltName={','.join(san(n) for n in (host, *names))}\n"
+                   "basicConstraints=CA:FALSE\nkeyUsage=digitalSignature,keyEncipherment\n"
+                   "extendedKeyUsage=serverAuth\n")  # fmt: skip
+    steps = [
+        ["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", paths["ca-key"], "-out",
+         paths["ca"], "-days", str(days), "-subj", "/CN=mowerlib station CA"],
+        ["req", "-newkey", "rsa:2048", "-nodes", "-keyout", paths["key"], "-out", paths["csr"],
+         "-subj", f"/CN={host}"],
+        ["x509", "-req", "-in", paths["csr"], "-CA", paths["ca"], "-CAkey", paths["ca-key"],
+         "-CAcreateserial", "-out", paths["cert"], "-days", str(days), "-extfile", ext],
+    ]  # fmt: skip
+    for step in steps:
+        run = subprocess.run([openssl, *map(str, step)], capture_output=True, text=True)
+        if run.returncode != 0:
+            raise RuntimeError(f"openssl {step[0]} failed: {run.stderr.strip()[-500:]}")
+    paths["key"].chmod(0o600)
+    paths["ca-key"].chmod(0o600)
+    return {"ca": paths["ca"], "cert": paths["cert"], "key": paths["key"],
+            "ca-key": paths["ca-key"]}  # fmt: skip
 
 
 class MosquittoNotFound(RuntimeError):
@@ -85,43 +162,87 @@ def free_port() -> int:
 class MosquittoBroker:
     """A Mosquitto process with its own config; a context manager.
 
-    `endpoint(role)` gives the address and the credentials of `controller`, `mower` or
-    `observer` (passwords are random per broker).
+    `endpoint(role, mower_id)` gives the address, the credentials of that mower's
+    `controller`, `operator` or `mower` user (or of `observer`) and, with `tls=True`, the
+    CA to check the broker with. Passwords are random per broker.
     """
 
     def __init__(self, port: int | None = None, max_packet_bytes: int = MAX_PACKET_BYTES,
-                 debug_log: bool = True) -> None:  # fmt: skip
+                 debug_log: bool = True, mowers: tuple[str, ...] = (),
+                 tls: bool = False) -> None:  # fmt: skip
         self.binary = find_mosquitto()
         self.passwd_tool = find_mosquitto("mosquitto_passwd")
         self.host = "127.0.0.1"
         self.port = port or free_port()
         self.max_packet_bytes = max_packet_bytes
         self.debug_log = debug_log
-        self.passwords = {role: secrets.token_hex(12) for role in ROLES}
+        self.passwords: dict[str, str] = {}  # user name → password
+        self.mowers: list[str] = []
         self._tmp = tempfile.TemporaryDirectory(prefix="mowerlib-mosquitto-")
         self.dir = Path(self._tmp.name)
         self.log_path = self.dir / "mosquitto.log"
+        self.passwd_path = self.dir / "passwd"
+        self.acl_path = self.dir / "acl"
+        self.tls_files = make_test_ca(self.dir / "tls", self.host) if tls else None
         self.process: subprocess.Popen | None = None
+        self._add_user("observer")
+        for mower_id in mowers:
+            self.add_mower(mower_id)
+        self._write_acl()
         self._write_config()
 
     # ------------------------------------------------------------------ config
+    def _add_user(self, user: str) -> None:
+        password = secrets.token_hex(12)
+        create = [] if self.passwd_path.exists() else ["-c"]
+        run = subprocess.run([self.passwd_tool, *create, "-b", str(self.passwd_path), user,
+                              password], capture_output=True, text=True)  # fmt: skip
+        if run.returncode != 0:
+            raise RuntimeError(f"mosquitto_passwd failed for {user}: {run.stderr.strip()}")
+        self.passwd_path.chmod(0o600)
+        self.passwords[user] = password
+
+    def _write_acl(self) -> None:
+        text = OBSERVER_ACL + "".join(mower_acl(m) for m in self.mowers)
+        tmp = self.acl_path.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.chmod(0o600)
+        tmp.replace(self.acl_path)
+
+    def add_mower(self, mower_id: str) -> None:
+        """Credentials and ACL entries for one more mower; a running broker reloads them."""
+        check_mower_id(mower_id)
+        if mower_id in self.mowers:
+            return
+        for role in MOWER_ROLES:
+            self._add_user(user_name(role, mower_id))
+        self.mowers.append(mower_id)
+        self._write_acl()
+        if self.running:
+            self._reload()
+
+    def _reload(self, timeout_s: float = 5.0) -> None:
+        """SIGHUP: Mosquitto re-reads the password file and the ACL in its main loop; a
+        connection made after its "Reloading config." line is checked against the new ones."""
+        offset = self.log_path.stat().st_size if self.log_path.exists() else 0
+        self.process.send_signal(signal.SIGHUP)
+        deadline = time.monotonic() + timeout_s
+        while b"Reloading config." not in self._log_since(offset):
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"mosquitto did not reload its config within {timeout_s} s")
+            time.sleep(0.005)
+
     def _write_config(self) -> None:
-        passwd = self.dir / "passwd"
-        for i, (user, password) in enumerate(self.passwords.items()):
-            create = ["-c"] if i == 0 else []
-            run = subprocess.run([self.passwd_tool, *create, "-b", str(passwd), user, password],
-                                 capture_output=True, text=True)  # fmt: skip
-            if run.returncode != 0:
-                raise RuntimeError(f"mosquitto_passwd failed: {run.stderr.strip()}")
-        passwd.chmod(0o600)
-        acl = self.dir / "acl"
-        acl.write_text(ACL)
-        acl.chmod(0o600)
-        lines = [
-            f"listener {self.port} {self.host}",
+        lines = [f"listener {self.port} {self.host}"]
+        if self.tls_files is not None:
+            lines += [f"cafile {self.tls_files['ca']}", f"certfile {self.tls_files['cert']}",
+                      f"keyfile {self.tls_files['key']}", "tls_version tlsv1.2"]  # fmt: skip
+        lines += [
             "allow_anonymous false",
-            f"password_file {passwd}",
-            f"acl_file {acl}",
+            f"password_file {self.passwd_path}",
+            f"acl_file {self.acl_path}",
+            # the client id is the user name: no one can take over another user's connection
+            "use_username_as_clientid true",
             f"max_packet_size {self.max_packet_bytes}",
             "persistence false",
             # Nagle + delayed ACKs hold back a small message for up to 40 ms when another is
@@ -139,10 +260,19 @@ class MosquittoBroker:
         self.config_path = self.dir / "mosquitto.conf"
         self.config_path.write_text("\n".join(lines) + "\n")
 
-    def endpoint(self, role: str) -> MqttEndpoint:
-        if role not in self.passwords:
-            raise ValueError(f"role must be one of {ROLES}, got {role!r}")
-        return MqttEndpoint(self.host, self.port, role, self.passwords[role])
+    @property
+    def tls(self) -> TlsConfig | None:
+        return None if self.tls_files is None else TlsConfig(str(self.tls_files["ca"]))
+
+    def endpoint(self, role: str, mower_id: str | None = None) -> MqttEndpoint:
+        """Where and as whom to connect; a new `mower_id` gets its users first."""
+        user = user_name(role, mower_id)
+        if user not in self.passwords:
+            self.add_mower(mower_id)
+        return MqttEndpoint(self.host, self.port, user, self.passwords[user], self.tls)
+
+    def password(self, role: str, mower_id: str | None = None) -> str:
+        return self.endpoint(role, mower_id).password
 
     @property
     def address(self) -> str:
@@ -204,6 +334,11 @@ class MosquittoBroker:
         self.close()
 
     # ------------------------------------------------------------------ log
+    def _log_since(self, offset: int) -> bytes:
+        with open(self.log_path, "rb") as f:
+            f.seek(offset)
+            return f.read()
+
     def log_text(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
 

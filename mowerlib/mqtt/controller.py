@@ -5,8 +5,12 @@
   stamp of the tick it belongs to.
 - `run(source)` calls `source(tick)` on a drift-free 5 Hz schedule (`Ticker`) and sends
   what it returns; `None` ends the run.
-- The status topic carries `online` (retained) on every connect and `offline` as the
-  Last Will (retained), so a crash reads `offline` to the mower and to anyone watching.
+- Every connection is a session of its own: the status topic carries `online` with the
+  session (retained) on every connect, and `offline` with the same session as the Last Will
+  (retained), so a crash reads `offline` to the mower and to anyone watching. After a
+  reconnect the controller starts a new session (the mower stopped when the link dropped;
+  the new session starts from that stop). `new_session()` starts one by hand, e.g. after
+  the mower node restarted (a restarted node accepts only a fresh session).
 - `close()` sends a zero-velocity command, then `offline`, then disconnects.
 - paho reconnects on its own with a short bounded backoff (0.1 s doubling to 1 s); while
   disconnected, commands are dropped (and counted), not queued.
@@ -32,15 +36,16 @@ from mowerlib.mqtt.transport import (
     MqttEndpoint,
     Tick,
     Ticker,
+    add_tls_arguments,
     connect,
     guarded,
     new_client,
     parse_broker,
     read_password,
+    tls_from_args,
 )
-from mowerlib.reality import RealityConfig
 
-__all__ = ["ControllerClient", "CommandSource", "main_constant"]
+__all__ = ["ControllerClient", "CommandSource", "main_constant", "send_estop"]
 
 log = logging.getLogger(__name__)
 PERIOD_S = 0.2  # 5 Hz, the paper's command rate
@@ -49,7 +54,7 @@ CommandSource = Callable[[Tick], "tuple[float, float] | None"]
 
 
 class ControllerClient:
-    """One controller run = one session. Use as a context manager, or `connect`/`close`."""
+    """One connection = one session. Use as a context manager, or `connect`/`close`."""
 
     def __init__(self, endpoint: MqttEndpoint, mower_id: str, period_s: float = PERIOD_S,
                  on_state: Callable[[schema.State], None] | None = None) -> None:  # fmt: skip
@@ -57,7 +62,8 @@ class ControllerClient:
         self.topics = Topics(mower_id)
         self.period_s = period_s
         self.session = secrets.token_hex(6)
-        self.client_id = f"ctl-{mower_id}-{self.session}"[:32]
+        self.sessions = [self.session]  # every session this client announced
+        self.client_id = endpoint.client_id
         self.seq = 0
         self.sent = 0
         self.dropped = 0  # commands not sent because the broker was not reachable
@@ -73,13 +79,12 @@ class ControllerClient:
         self.tick_log: list[tuple[int, float, float, float]] = []
         self.record_ticks = False
         self._publish_lock = threading.Lock()
+        self._closing = False
         self.client = None
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self, wait_s: float | None = 5.0) -> ControllerClient:
-        offline = self._status("offline")
-        self.client = new_client(self.endpoint, self.client_id,
-                                 (self.topics.status_controller, offline))  # fmt: skip
+        self.client = new_client(self.endpoint, self._will())
         self.client.on_connect = guarded(self._on_connect, "controller", self.callback_errors)
         self.client.on_disconnect = guarded(self._on_disconnect, "controller",
                                             self.callback_errors)  # fmt: skip
@@ -94,6 +99,7 @@ class ControllerClient:
         """Zero velocity, `offline`, disconnect."""
         if self.client is None:
             return
+        self._closing = True
         # the broker may go away meanwhile: paho then raises from wait_for_publish
         with contextlib.suppress(RuntimeError, ValueError):
             if self.connected.is_set():
@@ -105,6 +111,7 @@ class ControllerClient:
         self.client.disconnect()
         self.client.loop_stop()
         self.client = None
+        self._closing = False
 
     def __enter__(self) -> ControllerClient:
         return self.connect()
@@ -119,14 +126,41 @@ class ControllerClient:
             return
         t = self.topics
         client.subscribe([(t.state, 0), (t.status_mower, 1)])
-        client.publish(t.status_controller, self._status("online"), qos=1, retain=True)
-        self.connects += 1
+        with self._publish_lock:
+            client.publish(t.status_controller, self._status("online"), qos=1, retain=True)
+            self.connects += 1
         log.info("controller %s: connected (session %s)", self.client_id, self.session)
         self.connected.set()
 
     def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
         self.connected.clear()
         log.warning("controller: disconnected from the broker (%s)", reason_code)
+        if not self._closing:
+            with self._publish_lock:  # the mower stops; the next connection is a new
+                self._rotate_session()  # session, whose Will the reconnect's CONNECT carries
+
+    def _will(self) -> tuple[str, bytes]:
+        return self.topics.status_controller, self._status("offline")
+
+    def _rotate_session(self) -> None:
+        """A new session id and numbering; the Will for the next connect names it."""
+        self.session = secrets.token_hex(6)
+        self.sessions.append(self.session)
+        self.seq = 0
+        if self.client is not None:
+            self.client.will_set(*self._will(), qos=1, retain=True)
+
+    def new_session(self) -> str:
+        """End this session (`offline`) and announce a new one (`online`); returns it."""
+        with self._publish_lock:
+            if self.client is None or not self.connected.is_set():
+                raise RuntimeError("new_session needs a connected controller")
+            t = self.topics.status_controller
+            self.client.publish(t, self._status("offline"), qos=1, retain=True)
+            self._rotate_session()
+            info = self.client.publish(t, self._status("online"), qos=1, retain=True)
+        info.wait_for_publish(2.0)
+        return self.session
 
     def _on_message(self, client, userdata, message) -> None:
         if not message.payload:
@@ -146,7 +180,8 @@ class ControllerClient:
 
     # ------------------------------------------------------------------ sending
     def _status(self, status: str) -> bytes:
-        return schema.encode(schema.Status("controller", status, self.client_id, time.time()))
+        return schema.encode(schema.Status("controller", status, self.client_id, self.session,
+                                           time.time()))  # fmt: skip
 
     def send(self, v: float, omega: float, sent_at: float | None = None):
         """Publish one command (QoS 0); returns paho's MessageInfo, or None when the broker
@@ -164,11 +199,13 @@ class ControllerClient:
             self.sent += 1
             return info
 
-    def estop(self, action: str = "stop"):
-        msg = schema.Estop(action, time.time())
+    def estop(self):
+        """Latch the mower's emergency stop (releasing it is the operator's right:
+        `send_estop(operator_endpoint, mower_id, "release")`)."""
+        msg = schema.Estop("stop", time.time())
         return self.client.publish(self.topics.estop, schema.encode(msg), qos=1)
 
-    def sim_reset(self, trial: int, pose, seed, reality: RealityConfig):
+    def sim_reset(self, trial: int, pose, seed, reality):
         msg = schema.SimReset("reset", self.session, trial, time.time(),
                               tuple(float(p) for p in pose), seed, reality)  # fmt: skip
         return self.client.publish(self.topics.sim, schema.encode(msg), qos=1)
@@ -198,16 +235,46 @@ class ControllerClient:
         return ticks
 
 
+# ---------------------------------------------------------------------- e-stop, by hand
+def send_estop(endpoint: MqttEndpoint, mower_id: str, action: str = "stop",
+               timeout_s: float = 5.0) -> None:  # fmt: skip
+    """Connect as `endpoint` (the operator, for a release), publish one estop `stop` or
+    `release` at QoS 1, wait for the broker's acknowledgement, disconnect."""
+    if action not in ("stop", "release"):
+        raise ValueError(f"estop action must be 'stop' or 'release', got {action!r}")
+    topics = Topics(mower_id)
+    client = new_client(endpoint)
+    connected = threading.Event()
+    client.on_connect = lambda c, u, f, rc, p: None if rc.is_failure else connected.set()
+    connect(client, endpoint)
+    try:
+        if not connected.wait(timeout_s):
+            raise TimeoutError(f"could not connect to {endpoint} in {timeout_s} s")
+        topic = topics.estop if action == "stop" else topics.estop_release
+        info = client.publish(topic, schema.encode(schema.Estop(action, time.time())), qos=1)
+        info.wait_for_publish(timeout_s)
+        if not info.is_published():
+            raise TimeoutError(f"the broker did not acknowledge the estop {action}")
+    finally:
+        client.disconnect()
+        client.loop_stop()
+
+
 # ---------------------------------------------------------------------- a constant driver
 def main_constant(argv: list[str] | None = None) -> int:
     """A controller that sends one constant (v, ω) at 5 Hz until SIGTERM — for the fault
-    tests and the latency benchmark (`python -m mowerlib.mqtt.controller`)."""
+    tests and the latency benchmark (`python -m mowerlib.mqtt.controller`); with `--estop
+    stop|release`, one e-stop message instead (the release as the mower's operator)."""
     parser = argparse.ArgumentParser(prog="python -m mowerlib.mqtt.controller")
     parser.add_argument("--broker", required=True)
     parser.add_argument("--id", default="mower1")
-    parser.add_argument("--user", default="controller")
+    parser.add_argument("--user", default=None,
+                        help="MQTT user (default: controller-<id>; operator-<id> for a release)")
+    parser.add_argument("--estop", choices=("stop", "release"), default=None,
+                        help="send one e-stop stop or release (the operator's) and exit")
     parser.add_argument("--password", default=None)
     parser.add_argument("--password-file", default=None)
+    add_tls_arguments(parser)
     parser.add_argument("--v", type=float, default=0.1)
     parser.add_argument("--omega", type=float, default=0.0)
     parser.add_argument("--duration", type=float, default=None)
@@ -220,7 +287,14 @@ def main_constant(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level="INFO", format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     host, port = parse_broker(args.broker)
-    endpoint = MqttEndpoint(host, port, args.user, read_password(args.password, args.password_file))
+    role = "operator" if args.estop == "release" else "controller"
+    endpoint = MqttEndpoint(host, port, args.user or f"{role}-{args.id}",
+                            read_password(args.password, args.password_file),
+                            tls_from_args(args))  # fmt: skip
+    if args.estop is not None:
+        send_estop(endpoint, args.id, args.estop)
+        print(f"estop {args.estop} sent to mower {args.id} as {endpoint.username}", flush=True)
+        return 0
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

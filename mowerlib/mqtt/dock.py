@@ -20,7 +20,14 @@ import signal
 import threading
 
 from mowerlib.mqtt.controller import ControllerClient
-from mowerlib.mqtt.transport import MqttEndpoint, Tick, parse_broker, read_password
+from mowerlib.mqtt.transport import (
+    MqttEndpoint,
+    Tick,
+    add_tls_arguments,
+    parse_broker,
+    read_password,
+    tls_from_args,
+)
 
 __all__ = ["add_dock_arguments", "main_dock", "COLOR_READER", "P_CONTROLLER"]
 
@@ -42,10 +49,11 @@ def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         help=f"agent checkpoint (.pt), or '{P_CONTROLLER}' for the baseline",
     )
-    parser.add_argument("--user", default="controller", help="MQTT user name")
+    parser.add_argument("--user", default=None, help="MQTT user (default: controller-<id>)")
     parser.add_argument("--password", default=None, help="MQTT password (visible in ps; "
                         "prefer --password-file or $MOWERLIB_MQTT_PASSWORD)")  # fmt: skip
     parser.add_argument("--password-file", default=None)
+    add_tls_arguments(parser)
     parser.add_argument("--rate", type=float, default=5.0, help="commands per second (5 Hz)")
     parser.add_argument("--max-steps", type=int, default=300, help="frames before giving up")
     parser.add_argument("--stop-rule", choices=("predictive", "paper"), default="predictive")
@@ -94,7 +102,9 @@ def main_dock(args: argparse.Namespace) -> int:
     loop, size = _build_loop(args)
     camera = VideoCamera(args.camera, size=size)
     host, port = parse_broker(args.broker)
-    endpoint = MqttEndpoint(host, port, args.user, read_password(args.password, args.password_file))
+    endpoint = MqttEndpoint(host, port, args.user or f"controller-{args.id}",
+                            read_password(args.password, args.password_file),
+                            tls_from_args(args))  # fmt: skip
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):

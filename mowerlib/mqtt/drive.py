@@ -6,11 +6,11 @@ the mower node never needs to know which drive it has.
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-import numpy as np
-
-from mowerlib.reality import RealityConfig, SimulatedMower
+if TYPE_CHECKING:  # the simulator is imported only where a virtual mower is built
+    from mowerlib.reality import RealityConfig, SimulatedMower
 
 __all__ = ["MotorDriver", "SimulatedDrive", "make_simulated_mower", "DT_S"]
 
@@ -30,16 +30,25 @@ class MotorDriver(Protocol):
 
 
 def make_simulated_mower(
-    pose: tuple[float, float, float], reality: RealityConfig, seed, dt: float = DT_S
+    pose: tuple[float, float, float], reality: RealityConfig | None, seed, dt: float = DT_S,
+    limit: Callable[[float, float], tuple[float, float]] | None = None,
 ) -> SimulatedMower:
     """The virtual mower exactly as an in-process trial builds it:
     `SimulatedMower(pose, reality, dt, np.random.default_rng(seed))`.
 
     `seed` is anything `np.random.default_rng` takes that survives JSON: an int or a list of
     ints. An in-process run that wants the same trajectory must build its mower with this
-    function (or the same expression) and the same seed.
+    function (or the same expression) and the same seed. `limit` bounds what the mower
+    executes (the node passes its `VelocityLimits.clamp_pair`); a limit that never bites, as
+    the node's default one for the action table under the default reality, leaves the
+    trajectory bit for bit the same. `reality=None` is the default level.
     """
-    return SimulatedMower(tuple(float(p) for p in pose), reality, dt, np.random.default_rng(seed))
+    import numpy as np
+
+    from mowerlib.reality import RealityConfig, SimulatedMower
+
+    return SimulatedMower(tuple(float(p) for p in pose), reality or RealityConfig(), dt,
+                          np.random.default_rng(seed), limit=limit)  # fmt: skip
 
 
 class SimulatedDrive:

@@ -1,11 +1,17 @@
-"""What both ends share: where the broker is, a configured paho client, guarded callbacks,
-and the drift-free 5 Hz schedule."""
+"""What both ends share: where the broker is (and how to trust it: TLS), a configured paho
+client, guarded callbacks, rate-limited logs and the drift-free 5 Hz schedule.
+
+Off loopback, use TLS: `MqttEndpoint(..., tls=TlsConfig(ca_file=...))` verifies the
+broker's certificate against that CA (or the system's CAs when `ca_file` is None) and its
+host name, so user names, passwords and commands never cross Wi-Fi in clear text.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import functools
 import logging
+import math
 import os
 import socket
 import threading
@@ -16,6 +22,10 @@ from pathlib import Path
 
 __all__ = [
     "MqttEndpoint",
+    "TlsConfig",
+    "add_tls_arguments",
+    "tls_from_args",
+    "RateLimitedLog",
     "parse_broker",
     "read_password",
     "new_client",
@@ -35,16 +45,43 @@ RECONNECT_MAX_S = 1.0  # ... up to this: short, so a restarted broker is found w
 
 
 @dataclass(frozen=True)
+class TlsConfig:
+    """How a client checks the broker: against `ca_file` (PEM), or the system's CAs when
+    None; optionally with a client certificate. The host name is always verified."""
+
+    ca_file: str | None = None
+    cert_file: str | None = None
+    key_file: str | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("ca_file", "cert_file", "key_file"):
+            path = getattr(self, name)
+            if path is not None and not Path(path).is_file():
+                raise ValueError(f"TLS {name} {path!r} is not a file")
+        if (self.cert_file is None) != (self.key_file is None):
+            raise ValueError("a TLS client certificate needs both cert_file and key_file")
+
+
+@dataclass(frozen=True)
 class MqttEndpoint:
-    """A broker address and the credentials of one user."""
+    """A broker address, the credentials of one user, and TLS (None: plain TCP, for
+    loopback only)."""
 
     host: str
     port: int
     username: str
     password: str
+    tls: TlsConfig | None = None
 
     def __repr__(self) -> str:  # never print the password
-        return f"MqttEndpoint({self.host}:{self.port}, user={self.username!r})"
+        scheme = "mqtts" if self.tls is not None else "mqtt"
+        return f"MqttEndpoint({scheme}://{self.host}:{self.port}, user={self.username!r})"
+
+    @property
+    def client_id(self) -> str:
+        """The broker makes every client id its user name (`use_username_as_clientid`):
+        one connection per user, and no one can take over another's."""
+        return self.username
 
 
 def parse_broker(text: str) -> tuple[str, int]:
@@ -68,6 +105,47 @@ def read_password(password: str | None, password_file: str | None) -> str:
     raise ValueError(f"give --password, --password-file or set ${PASSWORD_ENV}")
 
 
+def add_tls_arguments(parser) -> None:
+    """`--tls` / `--cafile` / `--certfile` / `--keyfile` for a command that connects."""
+    parser.add_argument("--tls", action="store_true",
+                        help="connect with TLS, checking the broker against the system's CAs")
+    parser.add_argument("--cafile", default=None,
+                        help="CA certificate (PEM) to check the broker with; implies --tls")
+    parser.add_argument("--certfile", default=None, help="client certificate (PEM), optional")
+    parser.add_argument("--keyfile", default=None, help="its private key (PEM)")  # fmt: skip
+
+
+def tls_from_args(args) -> TlsConfig | None:
+    if not (args.tls or args.cafile or args.certfile):
+        return None
+    return TlsConfig(args.cafile, args.certfile, args.keyfile)
+
+
+class RateLimitedLog:
+    """At most one line per key per `period_s`; the lines held back are counted and said
+    with the next one. A flood of bad messages must not fill the disk or drown the log."""
+
+    def __init__(self, logger: logging.Logger, period_s: float = 1.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
+        self.logger = logger
+        self.period_s = period_s
+        self.clock = clock
+        self._last: dict[str, float] = {}
+        self._held: dict[str, int] = {}
+
+    def __call__(self, level: int, key: str, msg: str, *args) -> bool:
+        now = self.clock()
+        if now - self._last.get(key, -math.inf) < self.period_s:
+            self._held[key] = self._held.get(key, 0) + 1
+            return False
+        self._last[key] = now
+        held = self._held.pop(key, 0)
+        if held:
+            msg += f" (and {held} more like it in the last {self.period_s:g} s)"
+        self.logger.log(level, msg, *args)
+        return True
+
+
 def guarded(fn: Callable, name: str, errors: list | None = None) -> Callable:
     """Wrap a paho callback: an exception is logged (and appended to `errors`), never raised
     — one escaping a callback ends paho's network thread without a word."""
@@ -85,9 +163,10 @@ def guarded(fn: Callable, name: str, errors: list | None = None) -> Callable:
     return wrapper
 
 
-def new_client(endpoint: MqttEndpoint, client_id: str, will: tuple[str, bytes] | None = None):
-    """A paho 2.x MQTT v5 client with credentials, a retained Last Will and a short bounded
-    reconnect backoff. Connect it with `client.connect_async` + `client.loop_start()`."""
+def new_client(endpoint: MqttEndpoint, will: tuple[str, bytes] | None = None):
+    """A paho 2.x MQTT v5 client with credentials, its user name as client id, TLS when the
+    endpoint has it, a retained Last Will and a short bounded reconnect backoff. Connect it
+    with `connect` (paho's own thread, which also reconnects)."""
     try:
         import paho.mqtt.client as mqtt
     except ImportError:  # pragma: no cover - depends on the install
@@ -97,10 +176,17 @@ def new_client(endpoint: MqttEndpoint, client_id: str, will: tuple[str, bytes] |
         ) from None
     client = mqtt.Client(
         callback_api_version=mqtt.CallbackAPIVersion.VERSION2,
-        client_id=client_id,
+        client_id=endpoint.client_id,
         protocol=mqtt.MQTTv5,
     )
     client.username_pw_set(endpoint.username, endpoint.password)
+    if endpoint.tls is not None:
+        import ssl
+
+        tls = endpoint.tls
+        client.tls_set(ca_certs=tls.ca_file, certfile=tls.cert_file, keyfile=tls.key_file,
+                       cert_reqs=ssl.CERT_REQUIRED,
+                       tls_version=ssl.PROTOCOL_TLS_CLIENT)  # verifies the host name too
     if will is not None:
         client.will_set(will[0], will[1], qos=1, retain=True)
     client.reconnect_delay_set(min_delay=RECONNECT_MIN_S, max_delay=RECONNECT_MAX_S)

@@ -16,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
+from mowerlib.detect.export_items import SUBSET_NAMES, ExportItem, LabelledExport, find_image
 from mowerlib.detect.labels import LabelError, class_remap
 from mowerlib.geometry import MARKER_NAMES
 
-__all__ = ["CocoImage", "read_coco", "parse_with_lines"]
+__all__ = ["CocoImage", "read_coco", "read_coco_export", "parse_with_lines"]
 
 _LISTS = ("images", "annotations", "categories")
 _EDGE_SLACK_PX = 1.0  # a box may overhang the image by this much (tools round outward)
@@ -158,3 +159,29 @@ def read_coco(path: str | Path) -> tuple[dict[int, str], list[CocoImage]]:
         out.append(CocoImage(image["file_name"], image["width"], image["height"], boxes,
                              present, image_lines[image_id]))  # fmt: skip
     return names, out
+
+
+def read_coco_export(root: Path, fmt: str, image_dir: Path | None) -> LabelledExport:
+    """A COCO export: Label Studio's (`result.json`), CVAT's (one file per subset) or any
+    folder with one COCO `*.json`."""
+    if fmt == "label-studio-coco":
+        files = [(root / "result.json", None)]
+    elif fmt == "cvat-coco":  # one file per subset: instances_default.json, instances_train.json
+        files = [(p, SUBSET_NAMES.get(p.stem.removeprefix("instances_"), None))
+                 for p in sorted((root / "annotations").glob("instances_*.json"))]  # fmt: skip
+    else:
+        files = [(p, None) for p in sorted(root.glob("*.json"))]
+        if len(files) != 1:
+            raise LabelError(f"{root}: expected one COCO *.json, found {[p.name for p in files]}")
+    names, items = None, []
+    for path, split in files:
+        file_names, images = read_coco(path)
+        if names is not None and file_names != names:
+            raise LabelError(f"{path}: categories {file_names} differ from {files[0][0]}: {names}")
+        names = file_names
+        for image in images:  # file_name is relative to the export (LS: images/NAME)
+            found = find_image(root, image.file_name, image_dir, image.where)
+            items.append(ExportItem(found, split, None, image.boxes_px, image.present,
+                                    (image.width, image.height), image.where))  # fmt: skip
+    remap = class_remap(names, f"{files[0][0]} (categories)")
+    return LabelledExport(fmt, root, names, remap, items)

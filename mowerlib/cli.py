@@ -213,11 +213,12 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--out", required=True)
     ds.add_argument("--seed", type=int, default=0)
     ds.add_argument("--import-from", dest="import_from", default=None,
-                    help="a labelling export (folder or .zip): Ultralytics YOLO, Label Studio "
-                         "YOLO or COCO, CVAT YOLO 1.1 or COCO 1.0")  # fmt: skip
+                    help="a labelling export (folder, .zip or .json): Ultralytics YOLO, Label "
+                         "Studio YOLO, COCO or JSON, CVAT YOLO 1.1 or COCO 1.0")  # fmt: skip
     ds.add_argument("--format", default="auto",
                     choices=["auto", "ultralytics", "label-studio-yolo", "cvat-yolo",
-                             "label-studio-coco", "cvat-coco", "coco"])  # fmt: skip
+                             "label-studio-coco", "cvat-coco", "coco",
+                             "label-studio-json"])  # fmt: skip
     ds.add_argument("--fit", default="letterbox", choices=["letterbox", "crop"],
                     help="another aspect ratio: pad (letterbox) or cut (crop)")  # fmt: skip
     ds.add_argument("--split", default="0.8,0.1,0.1",

@@ -10,7 +10,7 @@ import pytest
 from mowerlib.detect.dataset import make_field_photos
 from mowerlib.detect.exports import import_export
 from mowerlib.detect.infer import MarkerDetector
-from mowerlib.detect.labels import load_split
+from mowerlib.detect.labels import LabelError, load_split
 from mowerlib.detect.prelabel import prelabel_folder, propose_photos, score_proposals
 from mowerlib.detect.train import DetectorTrainConfig, train_detector
 from mowerlib.results import PROJECT_ROOT
@@ -197,3 +197,80 @@ def test_proposals_map_back_through_the_crop_rule_exactly(reviewed, tmp_path):
     shifted = original.boxes_px[:3] + [0, 120, 0, 120]
     # the photo is re-read from PNG, not the same JPEG decode path: allow a small difference
     np.testing.assert_allclose(cropped.boxes_px[f], shifted[f], atol=0.5)
+
+
+def _annotated_tasks(root):
+    """The person's work in Label Studio: predictions accepted, one box moved, one deleted,
+    the last task not labelled at all."""
+    tasks = json.loads((root / "review" / "label_studio_tasks.json").read_text())
+    for t, task in enumerate(tasks[:-1]):
+        result = [dict(r, value=dict(r["value"])) for r in task["predictions"][0]["result"]]
+        if t == 0:
+            result[0]["value"]["y"] -= 0.2468
+        if t == 2:
+            result = result[:1]
+        task.update(id=t + 1, annotations=[
+            {"id": 10 + t, "result": result, "was_cancelled": False,
+             "updated_at": "2026-12-15T06:00:00Z"},
+            {"id": 90 + t, "result": [], "was_cancelled": True},
+        ])  # fmt: skip
+    return tasks
+
+
+def _expected_from(tasks):
+    expected = {}
+    for task in tasks[:-1]:
+        name = task["data"]["image"].split("/")[-1][: -len(".jpg")]
+        expected[name] = {}
+        for r in task["annotations"][0]["result"]:
+            v = r["value"]
+            k = 0 if v["rectanglelabels"] == ["stop_button"] else 1
+            x0, y0 = v["x"] / 100, v["y"] / 100
+            expected[name][k] = np.array([x0, y0, x0 + v["width"] / 100, y0 + v["height"] / 100])
+    return expected
+
+
+@pytest.mark.parametrize("flavour", ["JSON", "JSON-MIN"])
+def test_label_studio_json_export_round_trip_is_exact(reviewed, tmp_path, flavour):
+    root, photos, summary = reviewed
+    tasks = _annotated_tasks(root)
+    if flavour == "JSON-MIN":  # Label Studio's converter: one record per annotated task
+        records = [{"image": t["data"]["image"], "id": t["id"],
+                    "label": [dict(r["value"], original_width=r["original_width"],
+                                   original_height=r["original_height"])
+                              for r in t["annotations"][0]["result"]],
+                    "annotation_id": t["annotations"][0]["id"]} for t in tasks[:-1]]  # fmt: skip
+    else:
+        records = tasks
+    export = tmp_path / "project-1-at-2026-12-15-06-00.json"
+    export.write_text(json.dumps(records, indent=2))
+    # the tasks' URLs are /data/local-files/?d=photos/NAME: the document root is `root`
+    report = import_export(export, tmp_path / "ours", image_dir=root, split_seed=3)
+    assert report["format"] == "label-studio-json"
+    assert report["unlabelled_tasks_left_out"] == (1 if flavour == "JSON" else 0)
+    expected = _expected_from(tasks)
+    imported = _imported_normalized(tmp_path / "ours")
+    assert set(imported) == set(expected)
+    for name, by_class in expected.items():
+        boxes, present = imported[name]
+        assert present.tolist() == [k in by_class for k in range(2)]
+        for k, box in by_class.items():
+            np.testing.assert_allclose(boxes[k], box, atol=1e-6)
+
+
+def test_label_studio_json_errors_name_the_task_line(reviewed, tmp_path):
+    root, _, _ = reviewed
+    tasks = _annotated_tasks(root)
+    tasks[1]["annotations"][0]["result"][0]["value"]["rotation"] = 15
+    export = tmp_path / "export.json"
+    text = json.dumps(tasks, indent=2)
+    export.write_text(text)
+    line = text[: text.index('"data"', text.index('"data"') + 1)].count("\n")  # task 2's "{"
+    with pytest.raises(LabelError, match=rf"export\.json, line {line} \(task 2\): .*rotated by 15"):
+        import_export(export, tmp_path / "ours", image_dir=root)
+    tasks[1]["data"]["image"] = "/data/upload/3/0badf00d-missing.jpg"
+    export.write_text(json.dumps(tasks, indent=2))
+    with pytest.raises(
+        LabelError, match=r"\(task 2\): the task's image .*missing\.jpg.* not found"
+    ):
+        import_export(export, tmp_path / "ours", image_dir=root)

@@ -38,39 +38,42 @@ class CocoImage:
     where: str  # "FILE, line N" of the entry
 
 
-def parse_with_lines(path: Path) -> tuple[dict, dict[str, list[int]]]:
-    """The JSON object at `path`, and the line of each entry of its top-level lists."""
+def parse_with_lines(path: Path) -> tuple[dict | list, dict[str, list[int]]]:
+    """The JSON document at `path`, and the line of each entry of its top-level lists (under
+    their key; a top-level list's entries under "")."""
     text = path.read_text(encoding="utf-8")
     decoder = json.JSONDecoder()
-
-    def line_at(pos: int) -> int:
-        return text.count("\n", 0, pos) + 1
 
     def skip(pos: int) -> int:
         while pos < len(text) and text[pos] in " \t\r\n":
             pos += 1
         return pos
 
+    def entries(pos: int) -> tuple[list[int], int]:  # pos at '['; → entry lines, past ']'
+        starts, pos = [], skip(pos + 1)
+        while text[pos] != "]":
+            starts.append(text.count("\n", 0, pos) + 1)
+            _, pos = decoder.raw_decode(text, pos)
+            pos = skip(pos)
+            pos = skip(pos + 1) if text[pos] == "," else pos
+        return starts, pos + 1
+
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise LabelError(f"{path}, line {exc.lineno}: not valid JSON ({exc.msg})") from None
+    if isinstance(data, list):
+        return data, {"": entries(skip(0))[0]}
     if not isinstance(data, dict):
-        raise LabelError(f"{path}, line 1: expected a COCO object with {list(_LISTS)}")
+        type_name = type(data).__name__
+        raise LabelError(f"{path}, line 1: expected a JSON object or list, got {type_name}")
     lines: dict[str, list[int]] = {}
     pos = skip(text.index("{") + 1)
     while pos < len(text) and text[pos] != "}":  # walk the top-level keys in order
         key, pos = decoder.raw_decode(text, pos)
         pos = skip(skip(pos) + 1)  # past ':'
-        if key in _LISTS and text[pos] == "[":
-            starts, pos = [], skip(pos + 1)
-            while text[pos] != "]":
-                starts.append(line_at(pos))
-                _, pos = decoder.raw_decode(text, pos)
-                pos = skip(pos)
-                pos = skip(pos + 1) if text[pos] == "," else pos
-            lines[key] = starts
-            pos += 1
+        if text[pos] == "[":
+            lines[key], pos = entries(pos)
         else:
             _, pos = decoder.raw_decode(text, pos)
         pos = skip(pos)
@@ -101,6 +104,8 @@ def read_coco(path: str | Path) -> tuple[dict[int, str], list[CocoImage]]:
 
     path = Path(path)
     data, lines = parse_with_lines(path)
+    if not isinstance(data, dict):
+        raise LabelError(f"{path}, line 1: a list, not a COCO object with {list(_LISTS)}")
     for key in _LISTS:
         if not isinstance(data.get(key), list):
             raise LabelError(f"{path}: '{key}' must be a list; a COCO instances file has "

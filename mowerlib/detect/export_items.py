@@ -51,6 +51,7 @@ class LabelledExport:
     names: dict[int, str]  # the export's class ids → names
     remap: dict[int, int]  # the export's class ids → ours
     items: list[ExportItem]
+    unlabelled: int = 0  # tasks left out because nobody labelled them (Label Studio JSON)
 
     @property
     def has_splits(self) -> bool:

@@ -12,7 +12,9 @@ The format is detected from the folder (`detect_format`; a .zip is unpacked firs
   its COCO boxes to whole pixels, so prefer its YOLO export;
 - `cvat-coco` (CVAT "COCO 1.0"): `annotations/instances_<subset>.json`, `images/` (or
   `images/<subset>/`);
-- `coco`: any other folder with one COCO instances `*.json` beside the images.
+- `coco`: any other folder with one COCO instances `*.json` beside the images;
+- `label-studio-json` (Label Studio "JSON" or "JSON-MIN"): the task list itself, the boxes
+  as Label Studio stores them; the photos by the tasks' URLs (`image_dir`: where they are).
 
 Classes are matched by name (case, spaces and hyphens ignored): `stop_button` and `logo`;
 other classes (e.g. `mower`) are skipped. An export that brings its own splits (two or more of
@@ -33,6 +35,7 @@ import numpy as np
 from mowerlib.detect.coco import read_coco_export
 from mowerlib.detect.export_items import ExportItem, LabelledExport
 from mowerlib.detect.fit import fit_boxes, fit_image, fit_transform
+from mowerlib.detect.label_studio import is_label_studio_json, read_label_studio_json
 from mowerlib.detect.labels import (
     SPLITS,
     LabelError,
@@ -59,6 +62,7 @@ FORMATS = {
     "label-studio-coco": "Label Studio COCO (result.json, images/)",
     "cvat-coco": "CVAT COCO 1.0 (annotations/instances_<subset>.json, images/)",
     "coco": "COCO instances JSON",
+    "label-studio-json": "Label Studio JSON / JSON-MIN (a list of tasks)",
 }
 DEFAULT_SPLIT_FRACTIONS = (0.8, 0.1, 0.1)
 
@@ -66,8 +70,10 @@ DEFAULT_SPLIT_FRACTIONS = (0.8, 0.1, 0.1)
 def detect_format(root: str | Path) -> str:
     """The export format of a folder, from the files each tool writes (see the module)."""
     root = Path(root)
+    if root.is_file() and root.suffix.lower() == ".json":
+        return "label-studio-json" if is_label_studio_json(root) else "coco"
     if not root.is_dir():
-        raise LabelError(f"{root}: not a folder (or a .zip) holding a labelling export")
+        raise LabelError(f"{root}: not a folder, a .zip or a .json holding a labelling export")
     if (root / "data.yaml").exists():
         return "ultralytics"
     if (root / "obj.names").exists() or (root / "obj.data").exists():
@@ -79,7 +85,8 @@ def detect_format(root: str | Path) -> str:
     if list((root / "annotations").glob("instances_*.json")):
         return "cvat-coco"
     if list(root.glob("*.json")):
-        return "coco"
+        one = sorted(root.glob("*.json"))[0]
+        return "label-studio-json" if is_label_studio_json(one) else "coco"
     found = sorted(p.name for p in root.iterdir())[:12]
     raise LabelError(
         f"{root}: no known labelling export here (found {found}); expected data.yaml "
@@ -107,6 +114,13 @@ def read_export(
         return read_label_studio_yolo(root, image_dir)
     if fmt == "cvat-yolo":
         return read_cvat_yolo(root, image_dir)
+    if fmt == "label-studio-json":
+        files = [root] if root.is_file() else sorted(root.glob("*.json"))
+        if len(files) != 1:
+            raise LabelError(f"{root}: expected one Label Studio *.json, found {files}")
+        return read_label_studio_json(files[0], image_dir)
+    if root.is_file():  # a COCO .json given by itself
+        root = root.parent
     return read_coco_export(root, fmt, image_dir)
 
 
@@ -182,6 +196,7 @@ def import_export(
         "markers": markers,
         "fit": {"rule": fit, "photos_refit": int(refit), "markers_dropped": int(dropped)},
         "classes": {MARKER_NAMES[ours]: export.names[c] for c, ours in export.remap.items()},
+        "unlabelled_tasks_left_out": export.unlabelled,
     }
     write_data_yaml(out, {"source": str(source), "import": report})
     return report

@@ -283,8 +283,10 @@ def command(seq, v=0.1, omega=0.0, session="cli1", sent_at=None, **extra):
 
 
 def test_bad_input_never_moves_the_mower_and_each_is_counted(broker):
+    # an age limit a loaded machine's mosquitto_pub start-up cannot reach (stale: ±10 s)
     node = MowerNode(broker.endpoint("mower", "bad"),
-                     MowerNodeConfig(mower_id="bad", mode="lockstep", reality=IDEAL))  # fmt: skip
+                     MowerNodeConfig(mower_id="bad", mode="lockstep", reality=IDEAL,
+                                     max_age_s=2.0))  # fmt: skip
     node.start()
     topic = "mower/bad/cmd"
     announce(broker, "bad", "cli1")

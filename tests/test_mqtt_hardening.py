@@ -44,7 +44,10 @@ def broker():
 
 
 def node_for(broker, mower_id, tmp_path=None, **config):
+    """A node whose age check tolerates a loaded machine (`mosquitto_pub` takes a while to
+    start; stale commands have tests of their own)."""
     config.setdefault("reality", IDEAL)
+    config.setdefault("max_age_s", 2.0)
     state = None if tmp_path is None else str(tmp_path / f"{mower_id}.json")
     cfg = MowerNodeConfig(mower_id=mower_id, state_file=state, **config)
     return MowerNode(broker.endpoint("mower", mower_id), cfg).start()
@@ -299,7 +302,7 @@ def test_a_latched_node_changes_no_session_and_a_retired_one_never_returns(broke
 
 # 8 --------------------------------------------------------------------- velocity limits
 def test_the_limits_bound_what_the_virtual_mower_executes(broker):
-    node = node_for(broker, "gain", mode="lockstep")
+    node = node_for(broker, "gain", mode="lockstep", max_age_s=None, watchdog_s=10.0)
     with node, ControllerClient(broker.endpoint("controller", "gain"), "gain") as ctl:
         wild = RealityConfig(gain_error=1e6, latency_steps=0)
         ctl.sim_reset(1, (0, 0, 0), 3, wild)

@@ -1,12 +1,13 @@
 """The paper's 90 trials in process and over MQTT (lockstep, a real Mosquitto): same Table I?
 
-Each trial runs twice from the same seeds — once with `run_closed_loop` and a mower from
-`make_simulated_mower(pose, reality, trial.seed)`, once with a `LockstepRig` whose mower node
-builds the same mower on the far side of the broker — and the final poses are compared bit
-for bit. Readings are the installed camera's perfect readings (`TruthReader`, seed =
-trial seed) under the `default` reality model; the camera mounting error is drawn once per
-run from `np.random.default_rng([run_seed, 9])`. The policy is the P-controller baseline,
-or a trained agent with `--agent`.
+Both runs are `mowerlib.evaluate.run_protocol(..., runner="loop")` with the same protocol,
+seeds and `LoopSetup`, differing only in the transport: `"inproc"` drives a `SimulatedMower`
+in this process, `"mqtt"` a lockstep mower node on the far side of a private Mosquitto that
+builds the same mower. Readings are the installed camera's perfect readings (no detector)
+under the reality model (`default`); the loop is evaluate's (`ControlConfig` with the
+reality's latency assumed, as notebook 03). Trials are compared row for row (final pose bit
+for bit, steps, end). The policy is the P-controller baseline, or a trained agent with
+`--agent`.
 
     .venv/bin/python benchmarks/mqtt_paper90.py --json results/benchmarks/mqtt_paper90.json
 """
@@ -14,28 +15,15 @@ or a trained agent with `--agent`.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 
-import numpy as np
-
 from mowerlib.baselines import PController
-from mowerlib.control import ControlLoop, TruthReader, run_closed_loop
-from mowerlib.evaluate import TrialResult, paper90_trials, success_rate, table1
-from mowerlib.geometry import GeometryConfig
-from mowerlib.mqtt import LockstepRig, make_simulated_mower
-from mowerlib.reality import load_reality, mounted_camera
+from mowerlib.control import ControlConfig
+from mowerlib.evaluate import LoopSetup, run_protocol, success_rate, table1
+from mowerlib.reality import load_reality
 from mowerlib.results import write_json_atomic
 from mowerlib.sim import DockingConfig
-
-ENDS = {"observed_y": "docked", "max_steps": "time_limit"}
-
-
-def trial_result(trial, outcome) -> TrialResult:
-    x, y, th = outcome.final_pose
-    return TrialResult(trial, x, y, math.degrees(th), outcome.steps,
-                       ENDS.get(outcome.reason, "failed"))  # fmt: skip
 
 
 def main() -> int:
@@ -50,60 +38,46 @@ def main() -> int:
         from mowerlib.agent import Policy
 
         policy = Policy.load(args.agent)
-        actions = policy.action_table
+        docking = policy.docking_config
     else:
-        actions = DockingConfig().action_array
-        policy = PController(actions)
+        docking = DockingConfig()
+        policy = PController(docking.action_array)
     reality = load_reality(args.reality)
-    camera = mounted_camera(GeometryConfig(), reality, np.random.default_rng([args.seed, 9]))
-    trials = paper90_trials(args.seed)
+    control = ControlConfig(assumed_latency_steps=reality.latency_steps)
+    runs, seconds = {}, {}
+    for transport in ("inproc", "mqtt"):
+        setup = LoopSetup(detector=None, reality=reality, control=control, transport=transport)
+        t0 = time.perf_counter()
+        runs[transport] = run_protocol(policy, "paper90", seed=args.seed, docking_config=docking,
+                                       runner="loop", setup=setup)  # fmt: skip
+        seconds[transport] = time.perf_counter() - t0
 
-    def one(trial, rig=None):
-        pose = (trial.start_x_m, trial.start_y_m, math.radians(trial.start_theta_deg))
-        loop = ControlLoop(policy, actions)
-        truth = TruthReader(camera, reality, seed=trial.seed)
-        if rig is None:
-            return run_closed_loop(loop, make_simulated_mower(pose, reality, trial.seed),
-                                   truth=truth)  # fmt: skip
-        return rig.run(loop, pose, reality, trial.seed, truth=truth)
-
-    t0 = time.perf_counter()
-    inproc = [one(t) for t in trials]
-    t_inproc = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    with LockstepRig(mower_id="paper90") as rig:
-        mqtt = [one(t, rig) for t in trials]
-    t_mqtt = time.perf_counter() - t0
-
-    identical = [a.final_pose == b.final_pose and a.trajectory == b.trajectory
-                 and a.steps == b.steps and a.reason == b.reason
-                 for a, b in zip(inproc, mqtt, strict=True)]  # fmt: skip
-    res_in = [trial_result(t, o) for t, o in zip(trials, inproc, strict=True)]
-    res_mq = [trial_result(t, o) for t, o in zip(trials, mqtt, strict=True)]
-    steps = sum(o.steps for o in mqtt)
+    inproc, mqtt = runs["inproc"], runs["mqtt"]
+    identical = [a.row() == b.row() for a, b in zip(inproc, mqtt, strict=True)]
+    steps = sum(r.steps + 1 for r in mqtt)  # frames the loop saw (the last decided the stop)
     results = {
         "what": "paper90 in process vs over MQTT (lockstep, real Mosquitto), same seeds",
         "command": "python benchmarks/mqtt_paper90.py " + " ".join(sys.argv[1:]),
         "policy": args.agent or "p-controller",
         "reality": args.reality,
-        "readings": "TruthReader (installed camera, perfect readings)",
-        "n_trials": len(trials),
+        "readings": "perfect (the installed camera's TruthReader), evaluate's loop runner",
+        "n_trials": len(inproc),
         "identical_trials": int(sum(identical)),
-        "table1_identical": table1(res_in) == table1(res_mq),
-        "table1_inproc": table1(res_in),
-        "table1_mqtt": table1(res_mq),
-        "success_rate_inproc": success_rate(res_in),
-        "success_rate_mqtt": success_rate(res_mq),
+        "table1_identical": table1(inproc) == table1(mqtt),
+        "table1_inproc": table1(inproc),
+        "table1_mqtt": table1(mqtt),
+        "success_rate_inproc": success_rate(inproc),
+        "success_rate_mqtt": success_rate(mqtt),
         "loop_steps": steps,
-        "wall_clock_inproc_s": t_inproc,
-        "wall_clock_mqtt_s": t_mqtt,
-        "mqtt_round_trip_ms_per_step": 1e3 * t_mqtt / steps,
+        "wall_clock_inproc_s": seconds["inproc"],
+        "wall_clock_mqtt_s": seconds["mqtt"],
+        "mqtt_round_trip_ms_per_step": 1e3 * seconds["mqtt"] / steps,
     }
     write_json_atomic(args.json, results)
-    print(f"{sum(identical)}/{len(trials)} trials identical; Table I identical: "
+    print(f"{sum(identical)}/{len(inproc)} trials identical; Table I identical: "
           f"{results['table1_identical']}; success {results['success_rate_mqtt']:.0%}; "
-          f"MQTT {t_mqtt:.1f} s ({results['mqtt_round_trip_ms_per_step']:.2f} ms/step), "
-          f"in process {t_inproc:.1f} s")  # fmt: skip
+          f"MQTT {seconds['mqtt']:.1f} s ({results['mqtt_round_trip_ms_per_step']:.2f} ms/step), "
+          f"in process {seconds['inproc']:.1f} s")  # fmt: skip
     print(f"wrote {args.json}")
     return 0 if all(identical) else 1
 

@@ -135,13 +135,11 @@ def _cmd_detector_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from mowerlib.agent import CurriculumConfig, train
 
-    config = CurriculumConfig()
-    if args.seed is not None:
-        config = dataclasses.replace(config, dqn=dataclasses.replace(config.dqn, seed=args.seed))
+    config = CurriculumConfig.for_run(
+        args.seed, num_envs=args.num_envs, phase_max_env_steps=args.phase_env_steps
+    )
     result = train(args.out, config, progress=not args.quiet)
     summary = result.summary()
     print(f"trained the curriculum in {summary.get('wall_s', float('nan')):.0f} s; "
@@ -266,7 +264,10 @@ def build_parser() -> argparse.ArgumentParser:
         "train", help="train the Double DQN agent through the four-phase curriculum"
     )
     tr.add_argument("--out", required=True, help="agent checkpoint path (.pt)")
-    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--seed", type=int, default=0, help="seeds the env and the learner")
+    tr.add_argument("--phase-env-steps", type=int, default=None,
+                    help="env-step budget of every phase (default: the config's)")  # fmt: skip
+    tr.add_argument("--num-envs", type=int, default=None)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_cmd_train)
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mowerlib.pose_estimate import estimate_pose
+
 __all__ = [
     "GeometryConfig",
     "Geometry",
@@ -156,30 +158,15 @@ class Geometry:
 
     # ------------------------------------------------------------------ batch projection
     def marker_quads(self, poses: np.ndarray) -> np.ndarray:
-        """Normalized image coordinates of each marker's corners, shape (N, 2, 4, 2) (u, v)."""
+        """Normalized image coordinates of each marker's corners, shape (N, 2, 4, 2) (u, v);
+        +inf for a corner at or behind the camera."""
         poses = _as_poses(poses)
-        x, y, th = poses[:, 0], poses[:, 1], poses[:, 2]
-        s, c = np.sin(th), np.cos(th)
-        r = self.camera.rotation
-        p = self.camera.position
-        dz = self.config.mower_top_height_m - p[2]
-        # camera coordinates of the rear axle (lifted to the top surface) and of the mower's
-        # forward and left unit vectors; a corner is axle + a·forward + b·left (linear)
-        dx, dy = x - p[0], y - p[1]
-        axle = [r[k, 0] * dx + r[k, 1] * dy + r[k, 2] * dz for k in range(3)]  # 3 × (N,)
-        fwd = [-r[k, 0] * s + r[k, 1] * c for k in range(3)]
-        left = [-r[k, 0] * c - r[k, 1] * s for k in range(3)]
-        a, b = self.corner_forward, self.corner_left  # (2, 4)
-        cam = [
-            axle[k][:, None, None] + a * fwd[k][:, None, None] + b * left[k][:, None, None]
-            for k in range(3)
-        ]  # 3 × (N, 2, 4)
-        u = cam[0] / cam[2] / self.camera.tan_half_w
-        v = cam[1] / cam[2] / self.camera.tan_half_h
-        behind = cam[2] <= 1e-6
-        u = np.where(behind, np.inf, u)
-        v = np.where(behind, np.inf, v)
-        return np.stack([u, v], axis=-1)
+        cam = self._corners_camera_planar(poses[:, 0], poses[:, 1], poses[:, 2])  # (24, N)
+        z = cam[16:]
+        behind = z <= 1e-6
+        uv = np.stack([cam[0:8] / z, cam[8:16] / z], axis=-1)  # (8, N, 2): (corner, marker)
+        uv[behind] = np.inf
+        return uv.reshape(4, 2, -1, 2).transpose(2, 1, 0, 3)
 
     def marker_boxes(self, poses: np.ndarray) -> np.ndarray:
         """Bounding boxes in normalized coordinates, shape (N, 2, 4): (u_min, v_min, u_max, v_max).
@@ -200,13 +187,7 @@ class Geometry:
         on short strided inner axes.
         """
         n = len(x)
-        features = np.empty((5, n))
-        features[0] = x
-        features[1] = y
-        np.sin(theta, out=features[2])
-        np.cos(theta, out=features[3])
-        features[4] = 1.0
-        cam = self._box_matrix_t @ features  # (24, N): x, y, z blocks of (corner, marker)
+        cam = self._corners_camera_planar(x, y, theta)  # (24, N): x, y, z blocks
         inv_z = 1.0 / cam[16:]  # (8, N)
         boxes = np.empty((4, 2, n))
         for i in range(2):  # u, then v
@@ -220,6 +201,17 @@ class Geometry:
         if behind.any():
             boxes[:, behind] = np.inf
         return boxes
+
+    def _corners_camera_planar(self, x: np.ndarray, y: np.ndarray, theta: np.ndarray):
+        """Scaled camera coordinates of every corner, (24, N): x, y, z blocks of 8 rows
+        (corner, marker), for poses given as three (N,) arrays."""
+        features = np.empty((5, len(x)))
+        features[0] = x
+        features[1] = y
+        np.sin(theta, out=features[2])
+        np.cos(theta, out=features[3])
+        features[4] = 1.0
+        return self._box_matrix_t @ features
 
     def _make_box_matrix(self) -> np.ndarray:
         """(5, 24) map from (X, Y, sin θ, cos θ, 1) to the scaled camera coordinates of every
@@ -281,13 +273,8 @@ class Geometry:
             for m in range(2)
         )
 
-    def marker_boxes_one(self, x: float, y: float, theta: float) -> tuple[tuple[float, ...], ...]:
-        """Pure-Python bounding boxes for one pose: ((u_min, v_min, u_max, v_max),) × 2.
-
-        Same numbers as `marker_boxes` (tested); used where numpy's per-call overhead dominates
-        (the single env's step, rendering one frame). Returns +inf coordinates for a marker
-        behind the camera.
-        """
+    def _corners_camera_one(self, x: float, y: float, theta: float) -> list[list[tuple]]:
+        """Camera coordinates (x, y, z) of each marker's corners for one pose, in pure Python."""
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._r
         px, py, _ = self._p
         dz = self._dz
@@ -298,41 +285,35 @@ class Geometry:
         az = r20 * dx + r21 * dy + r22 * dz
         fx, fy, fz = -r00 * s + r01 * c, -r10 * s + r11 * c, -r20 * s + r21 * c
         lx, ly, lz = -r00 * c - r01 * s, -r10 * c - r11 * s, -r20 * c - r21 * s
+        return [
+            [(ax + a * fx + b * lx, ay + a * fy + b * ly, az + a * fz + b * lz) for a, b in corners]
+            for corners in self._corners
+        ]
+
+    def marker_boxes_one(self, x: float, y: float, theta: float) -> tuple[tuple[float, ...], ...]:
+        """Pure-Python bounding boxes for one pose, laid out as `marker_boxes_planar`'s:
+        ((u_min1, u_min2), (v_min1, v_min2), (u_max1, u_max2), (v_max1, v_max2)).
+
+        Same numbers as `marker_boxes` (tested); used where numpy's per-call overhead dominates
+        (the single env's step). Returns +inf coordinates when a marker is behind the camera.
+        """
         kw, kh = self._kw, self._kh
         boxes = []
-        for corners in self._corners:
-            us = []
-            vs = []
-            for a, b in corners:
-                zc = az + a * fz + b * lz
-                if zc <= 1e-6:
-                    return ((math.inf,) * 4, (math.inf,) * 4)
-                us.append((ax + a * fx + b * lx) / zc * kw)
-                vs.append((ay + a * fy + b * ly) / zc * kh)
+        for corners in self._corners_camera_one(x, y, theta):
+            if min(zc for _, _, zc in corners) <= 1e-6:
+                return ((math.inf,) * 2,) * 4
+            us = [cx / zc * kw for cx, _, zc in corners]
+            vs = [cy / zc * kh for _, cy, zc in corners]
             boxes.append((min(us), min(vs), max(us), max(vs)))
-        return tuple(boxes)
+        return tuple(zip(*boxes, strict=True))
 
     def marker_quads_one(self, x: float, y: float, theta: float) -> list[list[tuple[float, float]]]:
         """Pure-Python corner coordinates (u, v) of both markers for one pose (for rendering)."""
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._r
-        px, py, _ = self._p
-        dz = self._dz
-        s, c = math.sin(theta), math.cos(theta)
-        dx, dy = x - px, y - py
-        ax = r00 * dx + r01 * dy + r02 * dz
-        ay = r10 * dx + r11 * dy + r12 * dz
-        az = r20 * dx + r21 * dy + r22 * dz
-        fx, fy, fz = -r00 * s + r01 * c, -r10 * s + r11 * c, -r20 * s + r21 * c
-        lx, ly, lz = -r00 * c - r01 * s, -r10 * c - r11 * s, -r20 * c - r21 * s
         kw, kh = self._kw, self._kh
-        quads = []
-        for corners in self._corners:
-            quad = []
-            for a, b in corners:
-                zc = max(az + a * fz + b * lz, 1e-6)
-                quad.append(((ax + a * fx + b * lx) / zc * kw, (ay + a * fy + b * ly) / zc * kh))
-            quads.append(quad)
-        return quads
+        return [
+            [(cx / max(zc, 1e-6) * kw, cy / max(zc, 1e-6) * kh) for cx, cy, zc in corners]
+            for corners in self._corners_camera_one(x, y, theta)
+        ]
 
     # ------------------------------------------------------------------ general points
     def mower_to_world(self, pose: np.ndarray, local: np.ndarray) -> np.ndarray:
@@ -371,60 +352,9 @@ class Geometry:
     def estimate_pose(
         self, readings: np.ndarray, iterations: int = 8, tol: float = 1e-12
     ) -> np.ndarray:
-        """Least-squares pose (X m, Y m, θ rad) from readings (u1, v1, u2, v2), shape (N, 3).
-
-        Starts from the intersection of each marker's viewing ray with the top-surface plane
-        (exact for a point marker), then refines by Gauss–Newton over the bounding-box-center
-        model, so noise-free readings are recovered to numerical precision and noisy ones in
-        the least-squares sense. Rows with non-finite readings give NaN.
-        """
-        z = np.atleast_2d(np.asarray(readings, dtype=float))
-        if z.shape[-1] != 4:
-            raise ValueError(
-                f"readings must have 4 numbers (u1, v1, u2, v2) per row, got shape {z.shape}"
-            )
-        finite = np.isfinite(z).all(axis=1)
-        zf = np.where(finite[:, None], z, self.target_readings)
-        pose = self._pose_from_rays(zf)
-        eps = np.array([1e-6, 1e-6, 1e-6])
-        for _ in range(iterations):
-            pred = self.marker_centers(pose)  # (N, 4)
-            resid = zf - pred
-            jac = np.empty((len(pose), 4, 3))
-            for k in range(3):
-                dp = pose.copy()
-                dp[:, k] += eps[k]
-                jac[:, :, k] = (self.marker_centers(dp) - pred) / eps[k]
-            # normal equations per row: (JᵀJ) δ = Jᵀ r
-            jt = np.transpose(jac, (0, 2, 1))  # (N, 3, 4)
-            delta = np.linalg.solve(jt @ jac, (jt @ resid[:, :, None]))[:, :, 0]  # (N, 3)
-            pose = pose + delta
-            if np.max(np.abs(delta)) < tol:
-                break
-        pose[~finite] = np.nan
-        return pose
-
-    def _pose_from_rays(self, z: np.ndarray) -> np.ndarray:
-        """Ray–plane intersection of both marker centers, then (X, Y, θ) from the two points."""
-        r = self.camera.rotation
-        p = self.camera.position
-        h = self.config.mower_top_height_m
-        points = []
-        for m in range(2):
-            u, v = z[:, 2 * m], z[:, 2 * m + 1]
-            d_cam = np.stack(
-                [u * self.camera.tan_half_w, v * self.camera.tan_half_h, np.ones_like(u)], axis=1
-            )  # (N, 3) ray direction in camera frame
-            d_world = d_cam @ r  # rows of r are camera axes in world: world = Rᵀ·cam
-            t = (h - p[2]) / np.where(np.abs(d_world[:, 2]) < 1e-9, -1e-9, d_world[:, 2])
-            points.append(p[:2] + t[:, None] * d_world[:, :2])  # (N, 2)
-        front, rear = points
-        heading = front - rear  # along (−sin θ, cos θ)
-        theta = np.arctan2(-heading[:, 0], heading[:, 1])
-        f2 = self.marker_forward[1]
-        x = rear[:, 0] + np.sin(theta) * f2
-        y = rear[:, 1] - np.cos(theta) * f2
-        return np.stack([x, y, theta], axis=1)
+        """Least-squares pose (X m, Y m, θ rad) from readings (u1, v1, u2, v2), shape (N, 3);
+        see `mowerlib.pose_estimate`."""
+        return estimate_pose(self, readings, iterations, tol)
 
 
 def _as_poses(poses: np.ndarray) -> np.ndarray:

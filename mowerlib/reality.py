@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mowerlib.core.kinematics import step_unicycle_one
 from mowerlib.geometry import GeometryConfig
-from mowerlib.sim.kinematics import step_unicycle_one
 
 __all__ = ["RealityConfig", "REALITY_PRESETS", "load_reality", "SimulatedMower", "mounted_camera"]
 

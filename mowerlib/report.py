@@ -127,12 +127,7 @@ def draw_fig6(trials: Sequence[Mapping], path: str | Path, title: str = "") -> P
     ax1.set_title(f"final poses, magnified (arrow: heading, colour: θ°)\n{stats}", fontsize=9)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def plot_robustness(sweep: Mapping[str, Mapping], path: str | Path) -> Path:
@@ -165,9 +160,16 @@ def plot_robustness(sweep: Mapping[str, Mapping], path: str | Path) -> Path:
     axes[1, 0].set_ylabel("MAE")
     axes[0, 0].legend(fontsize=7)
     axes[1, 0].legend(fontsize=6)
+    return _save(fig, path, dpi=110)
+
+
+def _save(fig, path: str | Path, dpi: int) -> Path:
+    """Lay out, write and close a figure; returns its path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

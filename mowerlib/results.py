@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,15 +42,22 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
-def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
-    """Write `data` as indented JSON via a temporary file and an atomic rename."""
+def write_atomic(path: str | os.PathLike, write: Callable[[Path], Any]) -> Path:
+    """Write a file through `write(temporary path)` and an atomic rename, so a reader never
+    sees half a file; the parent folder is created. Returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n")
+        write(tmp)
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
+    """Write `data` as indented JSON via a temporary file and an atomic rename."""
+    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
+    return write_atomic(path, lambda tmp: tmp.write_text(text))

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-import mowerlib  # noqa: F401  (registers the env)
+import mowerlib.sim  # noqa: F401  (registers the env)
 from mowerlib.geometry import Geometry
 
 START_GRID = [

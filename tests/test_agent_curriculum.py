@@ -17,6 +17,7 @@ from mowerlib.agent import (
     train_curriculum,
 )
 from mowerlib.agent.curriculum import EPISODE_LOG_COLUMNS, MovingAverage
+from mowerlib.core import DockingConfig
 from mowerlib.sim import EndKind
 
 torch.set_num_threads(1)
@@ -242,3 +243,40 @@ def test_select_snapshot_uses_tolerances_then_offsets():
     assert select_snapshot(figures[:1]) == 0
     with pytest.raises(ValueError, match="no snapshots"):
         select_snapshot([])
+
+
+def test_trainer_named_steps_collect_update_validate_change_phase():
+    from mowerlib.agent.trainer import CurriculumTrainer
+
+    trainer = CurriculumTrainer(tiny(), DockingConfig(), progress=False)
+    trainer.obs, _ = trainer.venv.reset(seed=0)
+    phase = trainer.change_phase(1)
+    assert phase.budget == 1_600 and phase.threshold == 1e9
+    for _ in range(13):  # 13 × 16 = 208 transitions: learning starts after 200
+        trainer.collect(phase)
+    assert trainer.env_steps == phase.steps == 208 and len(trainer.buffer) == 208
+    assert trainer.learning and trainer.agent.n_updates == 0
+    trainer.update(phase)
+    assert trainer.agent.n_updates == TINY_DQN.updates_per_step
+    trainer.validate(phase)
+    assert trainer.snapshots == []  # snapshots are taken in the final phase only
+    final = trainer.change_phase(4)
+    assert trainer.venv.curriculum_phase == 4 and final.steps == 0
+    final.steps = 20 * 16  # a validation step of the final phase
+    trainer.validate(final)
+    figures, state = trainer.snapshots[0]
+    assert figures["phase"] == 4 and figures["env_steps"] == trainer.env_steps
+    assert set(state) == set(trainer.agent.online.state_dict())
+    trainer.update(final)  # the final phase's learning rate: 1/5 of the way down
+    lr = trainer.agent.optimizer.param_groups[0]["lr"]
+    assert lr == pytest.approx(TINY_DQN.learning_rate + 0.2 * (
+        TINY_DQN.final_learning_rate - TINY_DQN.learning_rate))  # fmt: skip
+
+
+def test_config_for_run_applies_a_runs_overrides():
+    cfg = CurriculumConfig.for_run(3, num_envs=8, phase_max_env_steps=1000, learning_starts=50)
+    assert cfg.seed == cfg.dqn.seed == 3 and cfg.num_envs == 8
+    assert cfg.phase_max_env_steps == (1000,) * 4 and cfg.dqn.learning_starts == 50
+    default = CurriculumConfig.for_run()
+    assert default == dataclasses.replace(CurriculumConfig(), dqn=dataclasses.replace(
+        CurriculumConfig().dqn, seed=0))  # fmt: skip

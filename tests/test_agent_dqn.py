@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from mowerlib.agent.dqn import DoubleDQN, DQNConfig, double_dqn_target, epsilon_at, soft_update
+from mowerlib.agent.dqn import (
+    DoubleDQN,
+    DQNConfig,
+    double_dqn_target,
+    epsilon_at,
+    lr_at,
+    soft_update,
+)
 from mowerlib.agent.network import QNetwork, normalized_action_table
 from mowerlib.agent.replay import ReplayBuffer
 from mowerlib.sim import DockingConfig
@@ -159,3 +166,12 @@ def test_two_state_toy_mdp_converges_to_the_known_q_values():
     with torch.no_grad():
         q = agent.online(torch.from_numpy(np.stack([s0, s1]))).numpy()
     np.testing.assert_allclose(q, [[2.52, 2.8], [2.0, 0.0]], atol=0.05)
+
+
+def test_lr_at_holds_until_the_final_phase_then_decays_linearly():
+    cfg = DQNConfig(learning_rate=1e-3, final_learning_rate=1e-4)
+    assert lr_at(0.7, False, cfg) == 1e-3  # phases 1-3 keep the initial rate
+    assert lr_at(0.0, True, cfg) == 1e-3
+    assert lr_at(0.5, True, cfg) == pytest.approx(5.5e-4)
+    assert lr_at(1.0, True, cfg) == pytest.approx(1e-4)
+    assert lr_at(3.0, True, cfg) == pytest.approx(1e-4)  # past the budget: stays at the end

@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 
 from mowerlib.baselines import PController, PControllerConfig, tune_p_controller
-from mowerlib.control import (
-    ControlConfig,
-    ControlLoop,
-    RenderedCamera,
-    TruthReader,
-    VideoCamera,
-    run_closed_loop,
+from mowerlib.control import ControlConfig, ControlLoop, VideoCamera, run_closed_loop
+from mowerlib.control.stages import (
+    LatencyPrediction,
+    MissingMarkers,
+    ReadingGate,
+    SlowZone,
+    StopRule,
 )
+from mowerlib.core.kinematics import step_unicycle_one
 from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.reality import (
     REALITY_PRESETS,
@@ -24,7 +25,7 @@ from mowerlib.reality import (
     mounted_camera,
 )
 from mowerlib.sim import ColorMarkerReader, DockingConfig
-from mowerlib.sim.kinematics import step_unicycle_one
+from mowerlib.sim.sensors import RenderedCamera, TruthReader
 
 ACTIONS = DockingConfig().action_array
 IDEAL = REALITY_PRESETS["ideal"]
@@ -163,8 +164,14 @@ def test_a_missing_marker_moves_with_the_executed_command():
     geometry = Geometry()
     for latency in (0, 1):
         loop = p_loop(assumed_latency_steps=latency, compensate_latency=False)
-        held = ControlLoop(PController(ACTIONS), ACTIONS, geometry, config=ControlConfig(
-            assumed_latency_steps=latency, compensate_latency=False, missing_marker="hold"))
+        held = ControlLoop(
+            PController(ACTIONS),
+            ACTIONS,
+            geometry,
+            config=ControlConfig(
+                assumed_latency_steps=latency, compensate_latency=False, missing_marker="hold"
+            ),
+        )
         pose = (0.05, 0.1, 0.1)
         sent = []
         for _ in range(latency + 1):
@@ -181,8 +188,9 @@ def test_a_missing_marker_moves_with_the_executed_command():
         assert d.missed == 1 and not d.stop
         np.testing.assert_allclose(d.readings, true_now, atol=1e-9)  # exact: the model is exact
         stale = held.step(readings=half)
-        np.testing.assert_allclose(stale.readings[2:], geometry.marker_centers(
-            np.array(pose))[0][2:])  # "hold" keeps the old reading
+        np.testing.assert_allclose(
+            stale.readings[2:], geometry.marker_centers(np.array(pose))[0][2:]
+        )  # "hold" keeps the old reading
         assert np.abs(stale.readings[2:] - true_now[2:]).max() > 1e-3
 
 
@@ -277,3 +285,78 @@ def test_an_implausible_reading_is_rejected_and_held():
     near = geometry.marker_centers(np.array([0.05, 0.32, 0.1]))[0]
     d = loop.step(readings=near)
     assert loop.rejected == 2 and d.missed == 0
+
+
+# ---------------------------------------------------------------------- the stages one by one
+def test_gate_rejects_a_reading_no_rigid_mower_explains_and_can_be_switched_off():
+    geometry = Geometry()
+    good = geometry.marker_centers(np.array([0.0, 0.3, 0.0]))[0]
+    gate = ReadingGate(geometry, ControlConfig())
+    passed, pose = gate.check(good, None)
+    assert passed and np.allclose(pose, [0.0, 0.3, 0.0], atol=1e-9) and gate.rejected == 0
+    # the logo 9 px lower than any rigid mower puts it (the fit's residual: 6 px > 4 px)
+    bad = good + np.array([0.0, 0.0, 0.0, 0.1])
+    assert not gate.check(bad, None)[0] and gate.rejected == 1
+    shifted = good + np.array([0.3, 0.0, 0.0, 0.0])  # explained by a turned mower (2.3 px) ...
+    assert gate.check(shifted, None)[0]
+    assert not gate.check(shifted, pose)[0]  # ... that turned 39° in one frame: rejected
+    off = ControlConfig(gate_residual_px=0, gate_jump_m=0, gate_turn_deg=0)
+    assert not ReadingGate(geometry, off).enabled
+
+
+def test_missing_markers_hold_or_predict_and_count_to_the_limits():
+    geometry = Geometry()
+    good = geometry.marker_centers(np.array([0.0, 0.0, 0.0]))[0]
+    misses = MissingMarkers(geometry, ControlConfig(max_missed_in_row=2, max_one_missed_in_row=3))
+    held, missed = misses.fill(good, np.zeros(4, bool), None)
+    assert missed == 0 and np.array_equal(held, good) and not misses.lost
+    one = np.array([True, True, False, False])
+    moved = (0.0, 0.02, 0.0)
+    held, missed = misses.fill(np.where(one, np.nan, good), one, moved)
+    assert missed == 1 and np.allclose(held[:2], geometry.marker_centers(np.array(moved))[0][:2])
+    misses.fill(np.where(one, np.nan, good), one, moved)
+    assert not misses.lost
+    misses.fill(np.where(one, np.nan, good), one, moved)
+    assert misses.lost and misses.missed_total == 3  # three frames with one marker missing
+    hold = MissingMarkers(geometry, ControlConfig(missing_marker="hold"))
+    hold.fill(good, np.zeros(4, bool), None)
+    assert np.array_equal(hold.fill(np.full(4, np.nan), np.ones(4, bool), moved)[0], good)
+
+
+def test_latency_prediction_carries_the_pose_through_the_commands_in_flight():
+    geometry = Geometry()
+    prediction = LatencyPrediction(geometry, ControlConfig(assumed_latency_steps=2))
+    pose = np.array([0.0, 0.5, 0.0])
+    assert prediction.rest(pose) == (0.0, 0.5, 0.0) and prediction.in_flight == []
+    for command in [(0.1, 0.0), (0.2, 0.0), (0.05, 0.0)]:
+        prediction.record(*command)
+    assert prediction.in_flight == [(0.2, 0.0), (0.05, 0.0)]  # the oldest one has run
+    assert prediction.rest(pose)[1] == pytest.approx(0.5 + 0.04 + 0.01)
+    assert prediction.moved(pose)[1] == pytest.approx(0.5 + 0.02)  # the executed (0.1, 0)
+    readings = prediction.policy_readings(np.zeros(4), prediction.rest(pose))
+    np.testing.assert_allclose(readings, geometry.marker_centers(np.array([0.0, 0.55, 0.0]))[0])
+    plain = LatencyPrediction(geometry, ControlConfig(compensate_latency=False))
+    plain.record(0.1, 0.0)
+    assert np.array_equal(plain.policy_readings(np.ones(4), (0.0, 0.6, 0.0)), np.ones(4))
+
+
+def test_slow_zone_keeps_the_steering_at_the_slowest_speed():
+    zone = SlowZone(ACTIONS, ControlConfig(slow_zone_m=0.08))
+    assert zone.applies(0.93) and not zone.applies(0.91)
+
+    class Fast:
+        def act(self, obs):
+            return ACTIONS.tolist().index([0.2, 0.3])
+
+    assert ACTIONS[zone.choose(Fast(), np.zeros(12), True)].tolist() == [0.05, 0.3]
+    assert ACTIONS[zone.choose(Fast(), np.zeros(12), False)].tolist() == [0.2, 0.3]
+    assert SlowZone(ACTIONS, ControlConfig(slow_zone_m=None)).length_m == pytest.approx(0.04)
+
+
+def test_stop_rules_paper_and_predictive():
+    paper = StopRule(ControlConfig(stop_rule="paper"))
+    assert paper.before_policy(np.array([0.0, 1.0, 0.0])) and not paper.after_policy((0, 2, 0), 0.1)
+    predictive = StopRule(ControlConfig())
+    assert not predictive.before_policy(np.array([0.0, 1.2, 0.0]))
+    assert predictive.after_policy((0.0, 0.995, 0.0), 0.05)  # one more 1 cm step overshoots more
+    assert not predictive.after_policy((0.0, 0.985, 0.0), 0.05)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from mowerlib.core.reward import RewardConfig
 from mowerlib.geometry import Geometry
-from mowerlib.sim import ENV_ID, DockingConfig, EndKind, MowerDockingEnv
-from mowerlib.sim.reward import RewardConfig
+from mowerlib.sim import ENV_ID, DockingConfig, EndKind, MowerDockingEnv, rollout
 
 STRAIGHT_SLOW = 3  # (0.05 m/s, 0 rad/s) in the default table
 STRAIGHT_MID = 10  # (0.1 m/s, 0 rad/s)
@@ -240,3 +240,15 @@ def test_straight_approach_from_axis_docks_centered():
             break
     assert info["end_kind"] == EndKind.DOCKED and steps == 100  # 1 m at 1 cm per step
     assert r == 150.0
+
+
+def test_rollout_of_a_slow_straight_drive_docks_with_the_phase_bonus():
+    env = MowerDockingEnv()
+    slow = env.config.actions.index((0.05, 0.0))
+    drive = rollout(env, slow, pose=(0.0, 0.0, 0.0), phase=2)
+    assert drive.docked and drive.steps == 100  # 1 m at 1 cm per step
+    assert drive.rewards[-1] == 150.0 and drive.terms[-1]["dock"] == 150.0
+    assert drive.total == pytest.approx(sum(drive.rewards)) and len(drive.trajectory) == 101
+    short = rollout(env, lambda obs: slow, pose=(0.1, 0.0, 0.0), phase=1, max_steps=7)
+    assert short.steps == 7 and not short.docked
+    assert short.trajectory[-1][1] == pytest.approx(0.07)

@@ -46,7 +46,7 @@ def test_batch_boxes_equal_quad_min_max_and_scalar_path(geometry, start_grid_rad
     boxes = geometry.marker_boxes(start_grid_rad)
     np.testing.assert_allclose(boxes, expected, atol=1e-14)
     for pose, box in zip(start_grid_rad, boxes, strict=True):
-        np.testing.assert_allclose(np.array(geometry.marker_boxes_one(*pose)), box, atol=1e-14)
+        np.testing.assert_allclose(np.array(geometry.marker_boxes_one(*pose)).T, box, atol=1e-14)
 
 
 def test_box_center_differs_from_projected_marker_center(geometry):

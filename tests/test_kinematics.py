@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from mowerlib.sim.kinematics import step_unicycle, step_unicycle_one
+from mowerlib.core.kinematics import step_unicycle, step_unicycle_one
 
 
 def fine_integration(x, y, th, v, w, dt, n=4000):

@@ -5,9 +5,19 @@ import ast
 import json
 
 import nbformat
+import numpy as np
 import pytest
 
+from mowerlib.evaluate import evaluate_agent
 from mowerlib.notebooks import NOTEBOOK_DIR, NOTEBOOKS, run_notebook
+from mowerlib.report import table1_markdown
+
+
+def approx_table(table: dict) -> dict:
+    """A Table I (row → column → value) to compare with ==, each value to 1e-12."""
+    return {row: {col: pytest.approx(v, rel=1e-12) for col, v in cols.items()}
+            for row, cols in table.items()}  # fmt: skip
+
 
 NOTEBOOK_FILES = sorted(NOTEBOOK_DIR.glob("[0-9][0-9]_*.ipynb"))
 
@@ -103,8 +113,11 @@ def test_notebook_02_curriculum_training(executed):
     record, out = executed("02_curriculum_training")
     assert record["phase_env_steps"] and len(record["phase_env_steps"]) == 4
     assert all(steps >= 6000 for steps in record["phase_env_steps"])  # each budget was spent
-    assert record["paper90_perfect"]["n_trials"] == 90
-    assert 0.0 <= record["paper90_perfect"]["success_rate"] <= 1.0
+    # the recorded Table I and success rate are the saved agent's, measured again here
+    again = evaluate_agent(out / "agent.pt", "paper90")
+    assert record["paper90_perfect"]["n_trials"] == again["n_trials"] == 90
+    assert record["paper90_perfect"]["success_rate"] == again["success_rate"]
+    assert record["paper90_perfect"]["table1"] == approx_table(again["table1"])
     assert record["wall_clock_s"] > 0
     assert (out / "agent.pt").stat().st_size > 1000
     assert (out / "figures" / "fig4_training_curves.png").stat().st_size > 10_000
@@ -127,4 +140,17 @@ def test_notebook_03_hardware_evaluation(executed):
         assert all(len(entry[name]) == 2 for name in entry["controllers"])
     for fig in record["figures"]:
         assert (out / fig).stat().st_size > 10_000
-    assert "(3.800)" in (out / "evaluation" / "ddqn_field_detector" / "table1.md").read_text()
+    # the recorded Table I is the one the written trials give, and the table file shows it
+    main = out / "evaluation" / "ddqn_field_detector"
+    trials = np.genfromtxt(main / "trials.csv", delimiter=",", names=True, dtype=None,
+                           encoding="utf-8")  # fmt: skip
+    assert len(trials) == record["n_trials"] == 3
+    errors = {"x_cm": trials["x_error_cm"], "y_cm": trials["y_error_cm"],
+              "theta_deg": trials["theta_error_deg"]}  # fmt: skip
+    for col, e in errors.items():
+        assert record["table1"]["max_abs"][col] == pytest.approx(np.abs(e).max(), rel=1e-5)
+        assert record["table1"]["mae"][col] == pytest.approx(np.abs(e).mean(), rel=1e-5)
+        assert record["table1"]["rmse"][col] == pytest.approx(np.sqrt((e**2).mean()), rel=1e-5)
+    assert record["success_rate"] == pytest.approx(trials["success"].mean())
+    written = (main / "table1.md").read_text()
+    assert written == table1_markdown(record["table1"], "ddqn_field_detector")

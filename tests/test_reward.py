@@ -1,14 +1,21 @@
 import numpy as np
 import pytest
 
-from mowerlib.sim.reward import (
+from mowerlib.core.ops import SCALAR
+from mowerlib.core.reward import (
     PAPER_PHASES,
     REWARD_TERMS,
     EndKind,
     RewardConfig,
     curriculum_reward,
-    curriculum_reward_one,
+    reward_terms,
 )
+
+
+def curriculum_reward_one(reading, end_kind, phase, target_v, config):
+    """The reward of one step on floats (the single env's path)."""
+    return reward_terms(reading, end_kind, phase, target_v, config, SCALAR)
+
 
 TARGET_V = (0.5352, 0.0716)
 
@@ -60,7 +67,7 @@ def test_phase_one_bonus_is_zero_and_failure_adds_its_penalty():
     assert r == pytest.approx(0.0, abs=1e-12)
 
 
-def test_batch_and_scalar_rewards_agree_on_random_readings():
+def test_array_and_float_rewards_are_identical_on_random_readings():
     rng = np.random.default_rng(1)
     readings = rng.uniform(-0.15, 0.15, size=(2000, 4))
     ends = rng.integers(0, 3, size=2000)
@@ -72,9 +79,9 @@ def test_batch_and_scalar_rewards_agree_on_random_readings():
         for i in range(0, 2000, 37):
             one, one_terms = curriculum_reward_one(tuple(readings[i]), int(ends[i]), phase,
                                                    TARGET_V, cfg)  # fmt: skip
-            assert batch[i] == pytest.approx(one, abs=1e-12)
+            assert batch[i] == one  # the same operations in the same order
             for name in REWARD_TERMS:
-                assert terms[name][i] == pytest.approx(one_terms[name], abs=1e-12)
+                assert terms[name][i] == one_terms[name]
 
 
 @pytest.mark.parametrize("bad", [0, 5, -1, 2.5, "2", True, None])

@@ -2,8 +2,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from mowerlib.core.reward import REWARD_TERMS
 from mowerlib.sim import ENV_ID, MowerDockingEnv, MowerDockingVectorEnv
-from mowerlib.sim.reward import REWARD_TERMS
 
 
 def test_make_vec_uses_the_numpy_vector_env():

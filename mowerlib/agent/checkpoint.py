@@ -25,9 +25,10 @@ import numpy as np
 import torch
 
 from mowerlib.agent.network import QNetwork
+from mowerlib.core.reward import CurriculumPhase, RewardConfig
 from mowerlib.geometry import GeometryConfig
+from mowerlib.results import write_atomic
 from mowerlib.sim import DockingConfig
-from mowerlib.sim.reward import CurriculumPhase, RewardConfig
 
 __all__ = ["Policy", "CheckpointError", "docking_config_from_dict", "FORMAT", "FORMAT_VERSION"]
 
@@ -182,14 +183,7 @@ class Policy:
             "training_config": _plain(self.training_config),
             "training_summary": _plain(self.training_summary),
         }
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            torch.save(payload, tmp)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
-        return path
+        return write_atomic(path, lambda tmp: torch.save(payload, tmp))
 
     @classmethod
     def load(

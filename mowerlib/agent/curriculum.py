@@ -29,34 +29,33 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import numpy as np
 import torch
 
-from mowerlib.agent.dqn import DoubleDQN, DQNConfig, epsilon_at
+from mowerlib.agent.dqn import DoubleDQN, DQNConfig
 from mowerlib.agent.logs import (
     EPISODE_LOG_COLUMNS,
-    EpisodeLog,
     MovingAverage,
     plot_training_curves,
     read_episode_log,
-    write_episode_csv,
 )
-from mowerlib.agent.network import observation_normalization
-from mowerlib.agent.perturb import PerturbationConfig, ReadingPerturbation
-from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
-from mowerlib.agent.validation import GreedyValidation, select_snapshot
-from mowerlib.geometry import Geometry
-from mowerlib.sim import DockingConfig, MowerDockingVectorEnv
+from mowerlib.agent.perturb import PerturbationConfig
+from mowerlib.agent.trainer import (
+    CurriculumResult,
+    CurriculumTrainer,
+    PhaseRecord,
+    store_transitions,
+)
+from mowerlib.agent.validation import GreedyValidation
+from mowerlib.core import DockingConfig
 
 __all__ = [
     "CurriculumConfig",
     "PhaseRecord",
     "CurriculumResult",
+    "CurriculumTrainer",
     "train_curriculum",
     "plot_training_curves",
     "read_episode_log",
@@ -137,6 +136,31 @@ class CurriculumConfig:
     seed: int = 0
     """seeds the env; the learner is seeded by `dqn.seed`"""
 
+    @classmethod
+    def for_run(
+        cls,
+        seed: int = 0,
+        num_envs: int | None = None,
+        phase_max_env_steps: int | tuple[int, ...] | None = None,
+        learning_starts: int | None = None,
+        perturb_readings: bool = False,
+    ) -> CurriculumConfig:
+        """The defaults with a run's overrides: `seed` seeds the env and the learner; None
+        keeps a default; one `phase_max_env_steps` number applies to every phase."""
+        config = cls(seed=seed, perturb_readings=perturb_readings)
+        dqn = dataclasses.replace(config.dqn, seed=seed)
+        if learning_starts is not None:
+            dqn = dataclasses.replace(dqn, learning_starts=int(learning_starts))
+        changes: dict = {"dqn": dqn}
+        if num_envs is not None:
+            changes["num_envs"] = int(num_envs)
+        if phase_max_env_steps is not None:
+            steps = phase_max_env_steps
+            if isinstance(steps, int):
+                steps = (steps,) * len(config.phase_thresholds)
+            changes["phase_max_env_steps"] = tuple(int(s) for s in steps)
+        return dataclasses.replace(config, **changes)
+
     def __post_init__(self) -> None:
         if len(self.phase_thresholds) != len(self.phase_max_env_steps):
             raise ValueError(
@@ -147,128 +171,6 @@ class CurriculumConfig:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"
             )
-
-
-@dataclass
-class PhaseRecord:
-    """How one phase went."""
-
-    phase: int
-    threshold: float | None  # None: the phase ran its budget by design
-    env_steps: int
-    episodes: int
-    updates: int
-    wall_s: float
-    moving_average: float  # at the end of the phase (NaN if no episode finished)
-    reached_threshold: bool
-    message: str
-
-
-@dataclass
-class CurriculumResult:
-    """The trained learner, per-phase records and the per-episode log (column → array)."""
-
-    agent: DoubleDQN
-    config: CurriculumConfig
-    docking_config: DockingConfig
-    phases: list[PhaseRecord]
-    episodes: dict[str, np.ndarray]
-    wall_s: float
-    env_steps: int
-    updates: int
-    selected: dict | None = None  # the validation snapshot kept, if `select_best_policy`
-    snapshots: list[tuple[dict, dict]] = field(default_factory=list)
-    """every validated snapshot of the final phase: (validation figures, state dict)"""
-
-    @property
-    def env_steps_per_s(self) -> float:
-        return self.env_steps / self.wall_s
-
-    @property
-    def updates_per_s(self) -> float:
-        return self.updates / self.wall_s
-
-    def summary(self) -> dict:
-        """Plain-JSON figures of the run."""
-        return {
-            "wall_s": self.wall_s,
-            "env_steps": self.env_steps,
-            "updates": self.updates,
-            "env_steps_per_s": self.env_steps_per_s,
-            "updates_per_s": self.updates_per_s,
-            "episodes": int(len(self.episodes["phase"])),
-            "phases": [
-                {
-                    k: (None if isinstance(v, float) and not np.isfinite(v) else v)
-                    for k, v in vars(p).items()
-                }  # fmt: skip
-                for p in self.phases
-            ],
-            "selected": self.selected,
-        }
-
-
-def _phase_end_message(
-    phase: int,
-    threshold: float,
-    reached: bool,
-    budget: int,
-    steps: int,
-    moving_average: float,
-    window: int,
-) -> str:
-    """What the log says when a phase ends: the threshold was reached, or the budget ran
-    out (plainly, when there was a threshold to reach)."""
-    if threshold == float("inf"):
-        return (
-            f"phase {phase} ended: its budget of {budget:,} env steps (no return threshold); "
-            f"moving average return {moving_average:.1f}"
-        )
-    if reached:
-        return (
-            f"phase {phase} ended: moving average return {moving_average:.1f} over {window} "
-            f"episodes reached the threshold {threshold:.1f} after {steps:,} env steps"
-        )
-    return (
-        f"phase {phase} ended: step budget of {budget:,} env steps exhausted; moving average "
-        f"return {moving_average:.1f} is BELOW the threshold {threshold:.1f}"
-    )
-
-
-def store_transitions(
-    buffer: ReplayBuffer,
-    obs: np.ndarray,
-    actions: np.ndarray,
-    next_obs: np.ndarray,
-    reward: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-    info: dict,
-    perturb: ReadingPerturbation | None = None,
-) -> np.ndarray:
-    """Add one vector step's transitions to `buffer`; returns the next observations as the
-    agent sees them (perturbed or not), before the autoreset rows are replaced.
-
-    With SAME_STEP autoreset, `next_obs` of a finished sub-env is already its next episode's
-    first observation; the transition's s' is `info["final_obs"]`. Only `terminated` is
-    stored as the no-bootstrap flag: a time-limit truncation bootstraps from s'.
-    """
-    done = terminated | truncated
-    true_next = next_obs
-    if done.any():
-        true_next = next_obs.copy()
-        true_next[done] = info["final_obs"][done]
-    agent_next = perturb.step(true_next) if perturb is not None else true_next
-    buffer.add(
-        obs,
-        actions,
-        reward,
-        agent_next,
-        terminated,
-        info["end_kind"],
-        next_reading=true_next[:, -4:],
-    )
-    return agent_next
 
 
 def train_curriculum(
@@ -287,7 +189,6 @@ def train_curriculum(
     """
     cfg = config if config is not None else CurriculumConfig()
     docking = docking_config if docking_config is not None else DockingConfig()
-    dqn_cfg = cfg.dqn
     n_phases = len(cfg.phase_thresholds)
     if n_phases > len(docking.reward.phases):
         raise ValueError(
@@ -297,182 +198,7 @@ def train_curriculum(
     old_threads = torch.get_num_threads()
     torch.set_num_threads(1)  # tiny networks: threads cost more than they give
     try:
-        return _train(cfg, docking, dqn_cfg, n_phases, log_csv, progress, callback, callback_every)
+        trainer = CurriculumTrainer(cfg, docking, log_csv, progress, callback, callback_every)
+        return trainer.run()
     finally:
         torch.set_num_threads(old_threads)
-
-
-def _train(
-    cfg, docking, dqn_cfg, n_phases, log_csv, progress, callback, callback_every
-) -> CurriculumResult:
-    from tqdm.auto import tqdm
-
-    n = cfg.num_envs
-    task = docking  # what the result records; training may start from a wider box
-    docking = dataclasses.replace(
-        docking,
-        start_x_m=cfg.start_x_m or docking.start_x_m,
-        start_y_m=cfg.start_y_m or docking.start_y_m,
-        start_theta_deg=cfg.start_theta_deg or docking.start_theta_deg,
-    )
-    venv = MowerDockingVectorEnv(
-        num_envs=n, max_episode_steps=cfg.max_episode_steps, curriculum_phase=1, config=docking
-    )
-    geometry = Geometry(docking.geometry)
-    target_v = (float(geometry.target_readings[1]), float(geometry.target_readings[3]))
-    target_y = float(geometry.target_pose[1])
-    obs_mean, obs_scale = observation_normalization(
-        geometry, u_scale=cfg.observation_u_scale, v_scale=cfg.observation_v_scale
-    )
-    agent = DoubleDQN(dqn_cfg, docking.action_array, obs_mean, obs_scale)
-    obs_size = venv.single_observation_space.shape[0]
-    buffer = ReplayBuffer(dqn_cfg.buffer_size, obs_size, seed=[dqn_cfg.seed, 2])
-    mirror = mirror_permutation(docking.action_array, geometry) if cfg.mirror_augmentation else None
-    perturb = (
-        ReadingPerturbation(
-            cfg.perturbation,
-            n,
-            seed=[cfg.seed, 3],
-            image_size=(docking.geometry.image_width, docking.geometry.image_height),
-        )
-        if cfg.perturb_readings
-        else None
-    )
-    episodes = EpisodeLog()
-    phases: list[PhaseRecord] = []
-    env_steps = 0
-    t_start = time.perf_counter()
-    bar = tqdm(
-        total=int(sum(cfg.phase_max_env_steps)),
-        disable=not progress,
-        unit="step",
-        unit_scale=True,
-        desc="curriculum",
-    )
-    random_rng = np.random.default_rng([cfg.seed, 4])
-    validation = (
-        GreedyValidation(
-            docking, cfg.validation_starts, [cfg.seed, 5], cfg.max_episode_steps, task=task
-        )
-        if cfg.select_best_policy
-        else None
-    )
-    snapshots: list[tuple[dict, dict]] = []  # (validation figures, weights) of the last phase
-    obs, _ = venv.reset(seed=cfg.seed)
-    for phase in range(1, n_phases + 1):
-        t_phase = time.perf_counter()
-        updates_before = agent.n_updates
-        if phase > 1:
-            venv.curriculum_phase = phase
-            buffer.relabel(docking.reward.phase(phase), target_v, docking.reward)
-            obs, _ = venv.reset()
-        agent_obs = perturb.reset(obs) if perturb is not None else obs
-        threshold = cfg.phase_thresholds[phase - 1]
-        threshold = float("inf") if threshold is None else float(threshold)
-        budget = int(cfg.phase_max_env_steps[phase - 1])
-        window = MovingAverage(cfg.return_window)
-        ep_return = np.zeros(n)
-        phase_steps = 0
-        phase_episodes = 0
-        reached = False
-        moving_average = float("nan")
-        while phase_steps < budget:
-            if len(buffer) < dqn_cfg.learning_starts:
-                actions = random_rng.integers(0, agent.n_actions, size=n)
-            else:
-                actions = agent.act(agent_obs, epsilon_at(env_steps, dqn_cfg))
-            next_obs, reward, terminated, truncated, info = venv.step(actions)
-            done = terminated | truncated
-            agent_next = store_transitions(
-                buffer, agent_obs, actions, next_obs, reward, terminated, truncated, info, perturb
-            )
-            ep_return += reward
-            env_steps += n
-            phase_steps += n
-            if done.any():
-                finished = ep_return[done]
-                episodes.add_finished(info, done, finished, phase, env_steps, target_y)
-                window.add(finished)
-                phase_episodes += len(finished)
-                ep_return[done] = 0.0
-                if perturb is not None:
-                    agent_next = perturb.reset(next_obs, done)
-            agent_obs = agent_next if perturb is not None else next_obs
-            if phase == n_phases and dqn_cfg.final_learning_rate != dqn_cfg.learning_rate:
-                frac = min(1.0, phase_steps / budget)
-                agent.set_learning_rate(
-                    dqn_cfg.learning_rate
-                    + frac * (dqn_cfg.final_learning_rate - dqn_cfg.learning_rate)
-                )
-            if len(buffer) >= dqn_cfg.learning_starts:
-                for _ in range(dqn_cfg.updates_per_step):
-                    agent.update(buffer.sample(dqn_cfg.batch_size, mirror))
-            if callback is not None and (phase_steps // n) % callback_every == 0:
-                callback(phase, env_steps, agent)
-            if (
-                validation is not None
-                and phase == n_phases
-                and len(buffer) >= dqn_cfg.learning_starts
-                and (phase_steps // n) % cfg.validation_every == 0
-            ):
-                figures = validation.run(agent, phase)
-                figures.update(phase=phase, env_steps=env_steps, updates=agent.n_updates)
-                state = {k: v.clone() for k, v in agent.online.state_dict().items()}
-                snapshots.append((figures, state))  # ~10 kB each
-            if window.full:
-                moving_average = window.mean
-                if moving_average >= threshold:
-                    reached = True
-                    break
-            if progress and (phase_steps // n) % 100 == 0 and window.count:
-                bar.set_postfix(phase=phase, avg=f"{window.mean:.0f}", refresh=False)
-            bar.update(n)
-        if window.count and not window.full:
-            moving_average = window.mean
-        message = _phase_end_message(
-            phase, threshold, reached, budget, phase_steps, moving_average, cfg.return_window
-        )
-        log.info(message)
-        if progress:
-            bar.write(message)
-        phases.append(
-            PhaseRecord(
-                phase=phase,
-                threshold=cfg.phase_thresholds[phase - 1],
-                env_steps=phase_steps,
-                episodes=phase_episodes,
-                updates=agent.n_updates - updates_before,
-                wall_s=time.perf_counter() - t_phase,
-                moving_average=moving_average,
-                reached_threshold=reached,
-                message=message,
-            )
-        )
-        if log_csv is not None:
-            write_episode_csv(Path(log_csv), episodes.columns())
-    bar.close()
-    best = None
-    if snapshots:
-        best, best_state = snapshots[select_snapshot([f for f, _ in snapshots])]
-        agent.online.load_state_dict(best_state)
-        message = (
-            f"kept the greedy snapshot after {best['env_steps']:,} env steps: on "
-            f"{cfg.validation_starts} random starts {best['success_rate']:.1%} docked; in the "
-            f"task's box {best['precise_rate']:.1%} within 2 cm and 3°, mean offsets "
-            f"{best['mae_x_cm']:.2f} cm, {best['mae_theta_deg']:.2f}°"
-        )
-        log.info(message)
-        if progress:
-            print(message)
-    return CurriculumResult(
-        agent=agent,
-        config=cfg,
-        docking_config=task,
-        phases=phases,
-        episodes=episodes.columns(),
-        wall_s=time.perf_counter() - t_start,
-        env_steps=env_steps,
-        updates=agent.n_updates,
-        selected=best,
-        snapshots=snapshots,
-    )

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from mowerlib.agent.network import QNetwork
 from mowerlib.agent.replay import ReplayBatch
 
-__all__ = ["DQNConfig", "DoubleDQN", "double_dqn_target", "soft_update", "epsilon_at"]
+__all__ = ["DQNConfig", "DoubleDQN", "double_dqn_target", "soft_update", "epsilon_at", "lr_at"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,15 @@ def epsilon_at(env_steps: int, config: DQNConfig) -> float:
     """The linear ε schedule after `env_steps` env steps."""
     frac = min(1.0, env_steps / max(1, config.epsilon_decay_steps))
     return config.epsilon_start + frac * (config.epsilon_end - config.epsilon_start)
+
+
+def lr_at(phase_progress: float, final_phase: bool, config: DQNConfig) -> float:
+    """The learning rate: `learning_rate`, decayed linearly to `final_learning_rate` over the
+    final curriculum phase (`phase_progress` = its env steps so far / its budget)."""
+    if not final_phase:
+        return config.learning_rate
+    frac = min(1.0, phase_progress)
+    return config.learning_rate + frac * (config.final_learning_rate - config.learning_rate)
 
 
 def double_dqn_target(

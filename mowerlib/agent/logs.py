@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mowerlib.sim import EndKind
+from mowerlib.core import SUCCESS_THETA_DEG, SUCCESS_X_M, EndKind
 
 __all__ = [
     "EPISODE_LOG_COLUMNS",
@@ -21,8 +21,6 @@ __all__ = [
     "write_episode_csv",
 ]
 
-SUCCESS_X_M = 0.04  # the paper's success: |X| < 4 cm at the stop ...
-SUCCESS_THETA_DEG = 7.0  # ... and |θ| < 7°
 
 EPISODE_LOG_COLUMNS = (
     "phase",

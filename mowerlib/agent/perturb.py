@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PerturbationConfig", "ReadingPerturbation"]
+from mowerlib.core import HISTORY_LENGTH, READING_SIZE
 
-READING_SIZE = 4
-HISTORY_LENGTH = 3
+__all__ = ["PerturbationConfig", "ReadingPerturbation"]
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mowerlib.sim.reward import CurriculumPhase, RewardConfig, curriculum_reward
+from mowerlib.core import READING_SIZE
+from mowerlib.core.reward import CurriculumPhase, RewardConfig, curriculum_reward
 
 __all__ = ["ReplayBuffer", "ReplayBatch", "mirror_permutation"]
-
-READING_SIZE = 4
 
 
 def mirror_permutation(action_table: np.ndarray, geometry=None) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from mowerlib.agent.dqn import DoubleDQN
-from mowerlib.agent.logs import SUCCESS_THETA_DEG, SUCCESS_X_M
+from mowerlib.core import SUCCESS_THETA_DEG, SUCCESS_X_M
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
 __all__ = ["GreedyValidation", "select_snapshot", "PRECISE_X_CM", "PRECISE_THETA_DEG"]

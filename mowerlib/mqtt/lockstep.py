@@ -1,9 +1,9 @@
-"""Closed-loop trials over MQTT, in lockstep: the same run as `run_closed_loop`, through a
-real broker.
+"""Closed-loop trials over MQTT, in lockstep: the same `run_closed_loop`, through a real
+broker.
 
-`run_closed_loop(loop, mower, camera, truth)` in process; here the `SimulatedMower` lives in a
-lockstep mower node on the far side of Mosquitto, and the controller side only sees what the
-node reports. Each iteration:
+`run_closed_loop(loop, plant, sensor)` in process drives a `SimulatedMower`; here the plant is
+a `LockstepPlant`, whose `SimulatedMower` lives in a lockstep mower node on the far side of
+Mosquitto, and the controller side only sees what the node reports. Each iteration:
 
 1. the frame is rendered (or the truth read) at the pose of the last state message;
 2. the loop decides; its (v, ω) goes out as a command;
@@ -26,7 +26,7 @@ import logging
 import queue
 import time
 
-from mowerlib.control import ControlLoop, LoopOutcome, RenderedCamera, TruthReader
+from mowerlib.control import ControlLoop, LoopOutcome, Sensor, one_sensor, run_closed_loop
 from mowerlib.mqtt.broker import MosquittoBroker
 from mowerlib.mqtt.controller import ControllerClient
 from mowerlib.mqtt.node import MowerNode, MowerNodeConfig
@@ -34,7 +34,7 @@ from mowerlib.mqtt.schema import State
 from mowerlib.mqtt.transport import MqttEndpoint, parse_broker
 from mowerlib.reality import RealityConfig
 
-__all__ = ["LockstepRig", "run_closed_loop_mqtt", "LockstepError"]
+__all__ = ["LockstepRig", "LockstepPlant", "run_closed_loop_mqtt", "LockstepError"]
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +73,8 @@ class LockstepRig:
         if controller_endpoint is None:
             if self.broker is None:
                 raise ValueError("give a broker or a controller_endpoint")
-            controller_endpoint = self.broker.endpoint("controller")
-            mower_endpoint = mower_endpoint or self.broker.endpoint("mower")
+            controller_endpoint = self.broker.endpoint("controller", mower_id)
+            mower_endpoint = mower_endpoint or self.broker.endpoint("mower", mower_id)
         if start_node and mower_endpoint is None:
             raise ValueError("start_node needs the mower's endpoint (mower_endpoint)")
         self.mower_id = mower_id
@@ -100,9 +100,10 @@ class LockstepRig:
         host, port = parse_broker(address)
         if controller_password is None:
             raise ValueError("an external broker needs the controller's password")
-        mower = None if mower_password is None else MqttEndpoint(host, port, "mower",
-                                                                 mower_password)  # fmt: skip
-        return cls(controller_endpoint=MqttEndpoint(host, port, "controller",
+        mower_id = options.get("mower_id", "sim")  # per-mower users: mower-<id>, controller-<id>
+        mower = None if mower_password is None else MqttEndpoint(
+            host, port, f"mower-{mower_id}", mower_password)  # fmt: skip
+        return cls(controller_endpoint=MqttEndpoint(host, port, f"controller-{mower_id}",
                                                     controller_password),
                    mower_endpoint=mower, start_node=mower is not None, **options)  # fmt: skip
 
@@ -139,41 +140,20 @@ class LockstepRig:
         start_pose: tuple[float, float, float],
         reality: RealityConfig,
         seed,
-        camera: RenderedCamera | None = None,
-        truth: TruthReader | None = None,
+        sensor: Sensor | None = None,
+        *,
+        camera: Sensor | None = None,
+        truth: Sensor | None = None,
     ) -> LoopOutcome:
         """One closed-loop trial from `start_pose` (X m, Y m, θ rad) with a mower built as
-        `make_simulated_mower(start_pose, reality, seed)`."""
-        if (camera is None) == (truth is None):
-            raise ValueError("give exactly one of camera (with a detector) or truth readings")
+        `make_simulated_mower(start_pose, reality, seed)`: `run_closed_loop` with this rig's
+        remote mower as the plant (`camera=` / `truth=` name the sensor as there)."""
+        sensor = one_sensor(sensor, camera, truth)
         if self.controller is None:
             raise RuntimeError("use the rig as a context manager: with LockstepRig() as rig")
         self.trial += 1
-        trial = self.trial
-        self.controller.sim_reset(trial, start_pose, seed, reality)
-        state = self._wait(trial, "reset")
-        trajectory = [state.pose]
-        clamped = state.clamped
-        loop.reset()
-        while True:
-            pose = trajectory[-1]
-            if camera is not None:
-                decision = loop.step(frame=camera.capture(pose))
-            else:
-                decision = loop.step(readings=truth.read(pose))
-            if decision.stop:
-                self.controller.sim_stop(trial)
-                final = self._wait(trial, "stop", trajectory)
-                return LoopOutcome(final.pose, loop.steps, decision.reason, loop.missed_total,
-                                   trajectory)  # fmt: skip
-            if self.controller.send(decision.v, decision.omega) is None:
-                raise LockstepError("the controller lost the broker mid-trial")
-            state = self._wait(trial, "step", trajectory)
-            if state.clamped != clamped:
-                raise LockstepError(
-                    f"the mower clamped ({decision.v}, {decision.omega}) to its limits: the "
-                    "run is no longer the in-process one; widen the node's VelocityLimits"
-                )
+        return run_closed_loop(loop, LockstepPlant(self, self.trial, start_pose, reality, seed),
+                               sensor)  # fmt: skip
 
     def _wait(self, trial: int, event: str, trajectory: list | None = None) -> State:
         """The next state of `trial` with `event`; "step" states on the way extend
@@ -205,24 +185,55 @@ class LockstepRig:
                 return state
 
 
+class LockstepPlant:
+    """The rig's remote mower as the closed loop's plant (`mowerlib.control.Plant`): its pose
+    and trajectory are those the lockstep node reports."""
+
+    def __init__(self, rig: LockstepRig, trial: int, start_pose, reality, seed) -> None:
+        self.rig = rig
+        self.trial = trial
+        rig.controller.sim_reset(trial, start_pose, seed, reality)
+        state = rig._wait(trial, "reset")
+        self.pose = state.pose
+        self.trajectory = [state.pose]
+        self.clamped = state.clamped
+
+    def apply(self, v: float, omega: float) -> tuple[float, float, float]:
+        if self.rig.controller.send(v, omega) is None:
+            raise LockstepError("the controller lost the broker mid-trial")
+        state = self.rig._wait(self.trial, "step", self.trajectory)
+        if state.clamped != self.clamped:
+            raise LockstepError(
+                f"the mower clamped ({v}, {omega}) to its limits: the run is no longer the "
+                "in-process one; widen the node's VelocityLimits"
+            )
+        self.pose = state.pose
+        return self.pose
+
+    def stop(self) -> tuple[float, float, float]:
+        """A sim stop: the node's `SimulatedMower.stop()` drains the commands in flight."""
+        self.rig.controller.sim_stop(self.trial)
+        self.pose = self.rig._wait(self.trial, "stop", self.trajectory).pose
+        return self.pose
+
+
 def run_closed_loop_mqtt(
     loop: ControlLoop,
     start_pose: tuple[float, float, float],
     reality: RealityConfig,
     seed,
-    camera: RenderedCamera | None = None,
-    truth: TruthReader | None = None,
+    sensor: Sensor | None = None,
     rig: LockstepRig | None = None,
     **rig_options,
 ) -> LoopOutcome:
     """`run_closed_loop` over MQTT: the same outcome as
-    `run_closed_loop(loop, make_simulated_mower(start_pose, reality, seed), camera, truth)`.
+    `run_closed_loop(loop, make_simulated_mower(start_pose, reality, seed), sensor)`.
 
     With no `rig`, a private one (own Mosquitto, own lockstep node; `rig_options` go to
     `LockstepRig`) is started and stopped around this one trial; for many trials keep one
     `LockstepRig` open and call its `run`.
     """
     if rig is not None:
-        return rig.run(loop, start_pose, reality, seed, camera, truth)
+        return rig.run(loop, start_pose, reality, seed, sensor)
     with LockstepRig(**rig_options) as own:
-        return own.run(loop, start_pose, reality, seed, camera, truth)
+        return own.run(loop, start_pose, reality, seed, sensor)

@@ -1,31 +1,27 @@
 """The docking simulator: kinematics, rendering, the gymnasium env and its vector version."""
 
-from gymnasium.envs.registration import register, registry
-
-from mowerlib.sim.config import DockingConfig, action_grid
-from mowerlib.sim.env import MAX_EPISODE_STEPS, MowerDockingEnv
-from mowerlib.sim.kinematics import CONTROL_PERIOD_S, step_unicycle, step_unicycle_one
-from mowerlib.sim.render import ColorMarkerReader, SimRenderer
-from mowerlib.sim.reward import (
+from mowerlib.core import (
+    CONTROL_PERIOD_S,
+    MAX_EPISODE_STEPS,
     PAPER_PHASES,
     REWARD_TERMS,
     CurriculumPhase,
+    DockingConfig,
     EndKind,
     RewardConfig,
+    action_grid,
     curriculum_reward,
-    curriculum_reward_one,
+    reward_terms,
+    step_unicycle,
+    step_unicycle_one,
 )
+from mowerlib.registration import ENV_ID, register_envs
+from mowerlib.sim.env import MowerDockingEnv
+from mowerlib.sim.render import ColorMarkerReader, SimRenderer
+from mowerlib.sim.rollout import Rollout, rollout
 from mowerlib.sim.vector_env import MowerDockingVectorEnv
 
-ENV_ID = "mowerlib/MowerDocking-v0"
-
-if ENV_ID not in registry:
-    register(
-        id=ENV_ID,
-        entry_point="mowerlib.sim.env:MowerDockingEnv",
-        vector_entry_point="mowerlib.sim.vector_env:MowerDockingVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
-    )
+register_envs()
 
 __all__ = [
     "ENV_ID",
@@ -39,11 +35,13 @@ __all__ = [
     "MowerDockingVectorEnv",
     "PAPER_PHASES",
     "REWARD_TERMS",
+    "Rollout",
     "RewardConfig",
     "SimRenderer",
     "action_grid",
     "curriculum_reward",
-    "curriculum_reward_one",
+    "reward_terms",
+    "rollout",
     "step_unicycle",
     "step_unicycle_one",
 ]

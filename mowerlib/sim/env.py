@@ -10,32 +10,61 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from mowerlib.core import (
+    HISTORY_LENGTH,
+    OBSERVATION_SIZE,
+    READING_SIZE,
+    SCALAR,
+    DockingConfig,
+    EndKind,
+    readings_from_boxes,
+    reward_terms,
+    step_end,
+    step_unicycle_one,
+)
 from mowerlib.geometry import Geometry
-from mowerlib.sim.config import DockingConfig
-from mowerlib.sim.kinematics import step_unicycle_one
 from mowerlib.sim.render import ColorMarkerReader, SimRenderer
-from mowerlib.sim.reward import EndKind, curriculum_reward_one
 
 __all__ = [
     "MowerDockingEnv",
-    "MAX_EPISODE_STEPS",
     "OBSERVATION_SOURCES",
-    "HISTORY_LENGTH",
     "MarkerReader",
     "check_pose_option",
     "check_action_index",
 ]
 
-MAX_EPISODE_STEPS = 300  # control periods (60 s at 5 Hz): twice the slowest straight approach
-HISTORY_LENGTH = 3  # readings in one observation, oldest first
-READING_SIZE = 4  # (u1, v1, u2, v2)
 OBSERVATION_SOURCES = ("geometry", "image")
 
 MarkerReader = Callable[[np.ndarray], Sequence[float]]
 """image (H, W, 3) uint8 → (u1, v1, u2, v2), NaN for a marker that was not found."""
 
 
-class MowerDockingEnv(gym.Env):
+class CurriculumPhaseMixin:
+    """The curriculum phase of a docking env (single or vector) and its reset options."""
+
+    config: DockingConfig
+
+    @property
+    def curriculum_phase(self) -> int:
+        return self._curriculum_phase
+
+    @curriculum_phase.setter
+    def curriculum_phase(self, phase: int) -> None:
+        self._phase_params = self.config.reward.phase(phase)
+        self._curriculum_phase = int(phase)
+
+    def _apply_reset_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
+        """Check the reset options (`pose`, `phase`), set the phase; return the options."""
+        options = options or {}
+        unknown = set(options) - {"pose", "phase"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
+        if "phase" in options:
+            self.curriculum_phase = options["phase"]
+        return options
+
+
+class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
     """
     ## Description
 
@@ -158,8 +187,7 @@ class MowerDockingEnv(gym.Env):
 
         self._actions = tuple((float(v), float(w)) for v, w in self.config.actions)
         self.action_space = spaces.Discrete(len(self._actions))
-        size = HISTORY_LENGTH * READING_SIZE
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(OBSERVATION_SIZE,), dtype=np.float32)
 
         self._target_v = (
             float(self.geometry.target_readings[1]),
@@ -172,27 +200,12 @@ class MowerDockingEnv(gym.Env):
         self._missed = 0
         self.trajectory: list[tuple[float, float, float]] = []
 
-    # ------------------------------------------------------------------ curriculum phase
-    @property
-    def curriculum_phase(self) -> int:
-        return self._curriculum_phase
-
-    @curriculum_phase.setter
-    def curriculum_phase(self, phase: int) -> None:
-        self._phase_params = self.config.reward.phase(phase)
-        self._curriculum_phase = int(phase)
-
     # ------------------------------------------------------------------ gymnasium API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"pose", "phase"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
-        if "phase" in options:
-            self.curriculum_phase = options["phase"]
+        options = self._apply_reset_options(options)
         if options.get("pose") is not None:
             pose = check_pose_option(options["pose"], self.config, self.geometry)[0]
         else:
@@ -216,25 +229,15 @@ class MowerDockingEnv(gym.Env):
         self.trajectory.append(self._pose)
 
         reading, in_view = self._read(x, y, theta, previous=self._reading)
-        failure = ""
-        if y >= self._target_y:
-            end_kind = EndKind.DOCKED
-        else:
-            if not in_view:
-                failure = "marker_out_of_view"
-            elif not (cfg.workspace_x_m[0] <= x <= cfg.workspace_x_m[1]):
-                failure = "left_workspace_x"
-            elif y < cfg.workspace_y_min_m:
-                failure = "left_workspace_y"
-            elif abs(theta) > cfg.max_heading_rad:
-                failure = "turned_away"
-            end_kind = EndKind.FAILED if failure else EndKind.RUNNING
+        end_kind, failures = step_end(x, y, theta, in_view, cfg, self._target_y, SCALAR)
+        failed = end_kind == EndKind.FAILED
+        failure = next((name for name, hit in failures.items() if hit), "") if failed else ""
         self._reading = reading
         history = self._history
         del history[:READING_SIZE]
         history.extend(reading)
-        reward, terms = curriculum_reward_one(
-            reading, end_kind, self._phase_params, self._target_v, cfg.reward
+        reward, terms = reward_terms(
+            reading, end_kind, self._phase_params, self._target_v, cfg.reward, SCALAR
         )
         info = self._info(reading, terms, end_kind, failure)
         obs = np.array(history, dtype=np.float32)
@@ -251,18 +254,11 @@ class MowerDockingEnv(gym.Env):
         self, x: float, y: float, theta: float, previous: tuple[float, ...] | None
     ) -> tuple[tuple[float, float, float, float], bool]:
         """The reading after a move, clipped to [-1, 1], and whether both markers are in view."""
-        (a0, a1, a2, a3), (b0, b1, b2, b3) = self.geometry.marker_boxes_one(x, y, theta)
-        in_view = (
-            a0 >= -1.0 and a2 <= 1.0 and a1 >= -1.0 and a3 <= 1.0
-            and b0 >= -1.0 and b2 <= 1.0 and b1 >= -1.0 and b3 <= 1.0
-        )  # fmt: skip
-        if self.observation_source == "geometry":
-            raw = ((a0 + a2) * 0.5, (a1 + a3) * 0.5, (b0 + b2) * 0.5, (b1 + b3) * 0.5)
-        else:
+        boxes = self.geometry.marker_boxes_one(x, y, theta)
+        reading, in_view = readings_from_boxes(boxes, SCALAR)
+        if self.observation_source == "image":
             raw = self._read_image(x, y, theta, previous)
-        reading = tuple(
-            -1.0 if r < -1.0 else 1.0 if r > 1.0 else (0.0 if math.isnan(r) else r) for r in raw
-        )
+            reading = tuple(0.0 if math.isnan(r) else SCALAR.clip_unit(r) for r in raw)
         return reading, in_view  # type: ignore[return-value]
 
     def _read_image(

@@ -20,15 +20,25 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from mowerlib.core import (
+    HISTORY_LENGTH,
+    MAX_EPISODE_STEPS,
+    OBSERVATION_SIZE,
+    READING_SIZE,
+    DockingConfig,
+    EndKind,
+    readings_from_boxes,
+    reward_terms,
+    step_end,
+)
+from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.geometry import Geometry
-from mowerlib.sim.config import DockingConfig
-from mowerlib.sim.env import HISTORY_LENGTH, MAX_EPISODE_STEPS, READING_SIZE, check_pose_option
-from mowerlib.sim.reward import EndKind, curriculum_reward_planar
+from mowerlib.sim.env import CurriculumPhaseMixin, check_pose_option
 
 __all__ = ["MowerDockingVectorEnv"]
 
 
-class MowerDockingVectorEnv(VectorEnv):
+class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
     """`num_envs` docking envs in lockstep; see `MowerDockingEnv` for the specification.
 
     `info` (arrays over sub-envs): `pose` (N, 3) true pose after the step (before autoreset),
@@ -67,16 +77,14 @@ class MowerDockingVectorEnv(VectorEnv):
         self._curriculum_phase = int(curriculum_phase)
 
         table = self.config.action_array
-        # per-action constants of the exact arc step (mowerlib.sim.kinematics):
-        # chord = v·dt·sinc(ω·dt/2), half turn ω·dt/2, turn ω·dt
-        dt = self.config.dt_s
-        self._half_turn = table[:, 1] * (dt / 2)
-        self._chord = table[:, 0] * dt * np.sinc(self._half_turn / np.pi)
-        self._turn = table[:, 1] * dt
+        # per-action constants of the exact arc step (mowerlib.core.kinematics)
+        self._chord, self._half_turn, self._turn = arc_terms(
+            table[:, 0], table[:, 1], self.config.dt_s
+        )
         self._n_actions = len(table)
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        size = HISTORY_LENGTH * READING_SIZE
+        size = OBSERVATION_SIZE
         self.single_observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
@@ -94,15 +102,6 @@ class MowerDockingVectorEnv(VectorEnv):
         self._pool_pose = np.zeros((0, 3))
         self._pool_obs = np.zeros((size, 0), dtype=np.float32)  # (12, K)
 
-    @property
-    def curriculum_phase(self) -> int:
-        return self._curriculum_phase
-
-    @curriculum_phase.setter
-    def curriculum_phase(self, phase: int) -> None:
-        self._phase_params = self.config.reward.phase(phase)
-        self._curriculum_phase = int(phase)
-
     def reset(
         self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -111,12 +110,7 @@ class MowerDockingVectorEnv(VectorEnv):
         if isinstance(seed, list):
             raise ValueError("seed must be one int (or None) seeding the whole vector env")
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"pose", "phase"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
-        if "phase" in options:
-            self.curriculum_phase = options["phase"]
+        options = self._apply_reset_options(options)
         if options.get("pose") is not None:
             poses = check_pose_option(options["pose"], self.config, self.geometry)
             if len(poses) not in (1, self.num_envs):
@@ -137,23 +131,15 @@ class MowerDockingVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         actions = self._check_actions(actions)
         cfg = self.config
-        chord = self._chord[actions]
-        mid = self._th + self._half_turn[actions]
-        x = self._x - chord * np.sin(mid)
-        y = self._y + chord * np.cos(mid)
-        th = self._th + self._turn[actions]
+        x, y, th = advance(self._x, self._y, self._th, self._chord[actions],
+                           self._half_turn[actions], self._turn[actions])  # fmt: skip
         planar, in_view = self._read_planar(x, y, th)  # (4, N) rows u1, v1, u2, v2; (N,)
-
-        docked = y >= self._target_y
-        failed = ~in_view | (x < cfg.workspace_x_m[0]) | (x > cfg.workspace_x_m[1])
-        failed |= (y < cfg.workspace_y_min_m) | (np.abs(th) > cfg.max_heading_rad)
-        failed &= ~docked
-        end_kind = np.where(docked, EndKind.DOCKED, np.where(failed, EndKind.FAILED, 0))
-        reward, terms = curriculum_reward_planar(
+        end_kind, _ = step_end(x, y, th, in_view, cfg, self._target_y)
+        terminated = end_kind != EndKind.RUNNING
+        reward, terms = reward_terms(
             planar, end_kind, self._phase_params, self._target_v, cfg.reward
         )
         self._steps += 1
-        terminated = docked | failed
         truncated = ~terminated & (self._steps >= self.max_episode_steps)
 
         readings = planar.T  # (N, 4)
@@ -206,13 +192,8 @@ class MowerDockingVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray]:
         """Readings as rows (u1, v1, u2, v2) × N clipped to [-1, 1], and whether in view (N,)."""
         boxes = self.geometry.marker_boxes_planar(x, y, th)  # (4, 2, N): u_min, v_min, u_max, v_max
-        lo = np.minimum(np.minimum(boxes[0, 0], boxes[0, 1]), np.minimum(boxes[1, 0], boxes[1, 1]))
-        hi = np.maximum(np.maximum(boxes[2, 0], boxes[2, 1]), np.maximum(boxes[3, 0], boxes[3, 1]))
-        in_view = (lo >= -1.0) & (hi <= 1.0)
-        centers = (boxes[:2] + boxes[2:]) * 0.5  # (u|v, marker, N)
-        planar = centers.transpose(1, 0, 2).reshape(READING_SIZE, len(x))  # (marker·uv, N)
-        np.clip(planar, -1.0, 1.0, out=planar)
-        return planar, in_view
+        reading, in_view = readings_from_boxes(boxes)
+        return np.stack(reading), in_view  # (4, N), (N,)
 
     def _first_obs(self, poses: np.ndarray) -> np.ndarray:
         """The history at reset for poses (K, 3), as (12, K): the first reading three times."""

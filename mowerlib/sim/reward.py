@@ -20,18 +20,21 @@ paper's hardware runs had no such exit). Set `failure_penalty=0` for the paper's
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
+
+from mowerlib.core.ops import ARRAY
+from mowerlib.core.task import READING_SIZE, EndKind
 
 __all__ = [
     "CurriculumPhase",
     "PAPER_PHASES",
     "RewardConfig",
-    "EndKind",
     "REWARD_TERMS",
+    "reward_terms",
     "curriculum_reward",
-    "curriculum_reward_planar",
-    "curriculum_reward_one",
 ]
 
 
@@ -52,14 +55,6 @@ PAPER_PHASES: tuple[CurriculumPhase, ...] = (
 )
 
 REWARD_TERMS = ("dock", "v1_tracking", "v2_tracking", "u1_centering", "u2_centering", "failure")
-
-
-class EndKind:
-    """How a step ended the episode; stored with each transition for relabelling."""
-
-    RUNNING = 0  # not ended (a time-limit truncation also stores RUNNING: it is not an outcome)
-    DOCKED = 1  # Y ≥ 1 m
-    FAILED = 2  # a marker left the image or the mower left the workspace
 
 
 @dataclass(frozen=True)
@@ -86,42 +81,29 @@ class RewardConfig:
         return self.phases[int(curriculum_phase) - 1]
 
 
-def curriculum_reward(
-    readings: np.ndarray,
-    end_kind: np.ndarray,
+def reward_terms(
+    reading: tuple,
+    end_kind,
     phase: CurriculumPhase,
     target_v: tuple[float, float],
     config: RewardConfig,
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Batched reward: readings (N, 4) as (u1, v1, u2, v2), end_kind (N,) → reward (N,), terms."""
-    readings = np.asarray(readings, dtype=float)
-    if readings.ndim != 2 or readings.shape[1] != 4:
-        raise ValueError(f"readings must have shape (N, 4), got {readings.shape}")
-    planar = np.ascontiguousarray(readings.T)  # (4, N)
-    return curriculum_reward_planar(planar, end_kind, phase, target_v, config)
-
-
-def curriculum_reward_planar(
-    readings: np.ndarray,
-    end_kind: np.ndarray,
-    phase: CurriculumPhase,
-    target_v: tuple[float, float],
-    config: RewardConfig,
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The same with readings as rows (u1, v1, u2, v2) × N (contiguous rows run faster)."""
-    u1, v1, u2, v2 = readings
-    end_kind = np.asarray(end_kind)
-    abs_u1, abs_u2 = np.abs(u1), np.abs(u2)
+    ops: SimpleNamespace = ARRAY,
+) -> tuple[Any, dict[str, Any]]:
+    """The reward and its named terms for the reading after a step, (u1, v1, u2, v2) as
+    four arrays (any one shape, with `end_kind` of that shape) or with `ops=SCALAR` four
+    floats; `end_kind` is how the step ended the episode (`EndKind`)."""
+    u1, v1, u2, v2 = reading
+    abs_u1, abs_u2 = abs(u1), abs(u2)
     docked = end_kind == EndKind.DOCKED
-    worst_u = np.maximum(abs_u1, abs_u2)
+    worst_u = ops.maximum(abs_u1, abs_u2)
     bonus = docked & (worst_u < phase.c1)
     neutral = docked & (worst_u < 2 * phase.c1)  # includes `bonus`
-    keep = (~neutral).astype(float)  # 1 where the penalty applies
+    keep = 1.0 - neutral  # 1 where the penalty applies
     w = config.tracking_weight
     terms = {
         "dock": bonus * phase.dock_reward,
-        "v1_tracking": np.abs(v1 - target_v[0]) * (-w * keep),
-        "v2_tracking": np.abs(v2 - target_v[1]) * (-w * keep),
+        "v1_tracking": abs(v1 - target_v[0]) * (-w * keep),
+        "v2_tracking": abs(v2 - target_v[1]) * (-w * keep),
         "u1_centering": abs_u1 * (-phase.c2 * keep),
         "u2_centering": abs_u2 * (-phase.c2 * keep),
         "failure": (end_kind == EndKind.FAILED) * -config.failure_penalty,
@@ -131,34 +113,17 @@ def curriculum_reward_planar(
     return reward, terms
 
 
-def curriculum_reward_one(
-    reading: tuple[float, float, float, float],
-    end_kind: int,
+def curriculum_reward(
+    readings: np.ndarray,
+    end_kind: np.ndarray,
     phase: CurriculumPhase,
     target_v: tuple[float, float],
     config: RewardConfig,
-) -> tuple[float, dict[str, float]]:
-    """The same reward for one step, in pure Python (the single env's fast path)."""
-    u1, v1, u2, v2 = reading
-    worst_u = max(abs(u1), abs(u2))
-    docked = end_kind == EndKind.DOCKED
-    dock = v1t = v2t = u1c = u2c = 0.0
-    if docked and worst_u < 2 * phase.c1:
-        if worst_u < phase.c1:
-            dock = phase.dock_reward
-    else:
-        w = config.tracking_weight
-        v1t = -w * abs(v1 - target_v[0])
-        v2t = -w * abs(v2 - target_v[1])
-        u1c = -phase.c2 * abs(u1)
-        u2c = -phase.c2 * abs(u2)
-    failure = -config.failure_penalty if end_kind == EndKind.FAILED else 0.0
-    terms = {
-        "dock": dock,
-        "v1_tracking": v1t,
-        "v2_tracking": v2t,
-        "u1_centering": u1c,
-        "u2_centering": u2c,
-        "failure": failure,
-    }
-    return dock + v1t + v2t + u1c + u2c + failure, terms
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """`reward_terms` for stored readings (N, 4) as (u1, v1, u2, v2) rows, end_kind (N,)
+    (the replay buffer's relabelling)."""
+    readings = np.asarray(readings, dtype=float)
+    if readings.ndim != 2 or readings.shape[1] != READING_SIZE:
+        raise ValueError(f"readings must have shape (N, {READING_SIZE}), got {readings.shape}")
+    rows = np.ascontiguousarray(readings.T)  # (4, N): contiguous rows run faster
+    return reward_terms(tuple(rows), np.asarray(end_kind), phase, target_v, config)

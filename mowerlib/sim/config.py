@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mowerlib.core.kinematics import CONTROL_PERIOD_S
+from mowerlib.core.reward import RewardConfig
 from mowerlib.geometry import GeometryConfig
-from mowerlib.sim.kinematics import CONTROL_PERIOD_S
-from mowerlib.sim.reward import RewardConfig
 
 __all__ = ["DockingConfig", "action_grid", "DEFAULT_SPEEDS_M_S", "DEFAULT_TURN_RATES_RAD_S"]
 

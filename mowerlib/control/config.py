@@ -1,0 +1,81 @@
+"""The control loop's settings, grouped by the stage that reads them, and its decision."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mowerlib.core import CONTROL_PERIOD_S, MAX_EPISODE_STEPS
+
+__all__ = ["ControlConfig", "Decision", "STOP_RULES", "SLOW_ZONE_MODES", "MISSING_MARKER_MODES"]
+
+STOP_RULES = ("predictive", "paper")
+SLOW_ZONE_MODES = ("keep_steering", "best_slow")
+MISSING_MARKER_MODES = ("predict", "hold")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """How the loop decides; defaults are the evaluated ones. Fields by stage."""
+
+    # stop rule (`StopRule`)
+    stop_y_m: float = 1.0  # the stop line (the paper's: observed Y exceeds 1 m)
+    stop_rule: str = "predictive"  # "predictive" or "paper" (see `StopRule`)
+    # prediction past the latency (`LatencyPrediction`)
+    assumed_latency_steps: int = 1  # command latency the loop expects when predicting a stop
+    # slow zone (`SlowZone`)
+    slow_zone_m: float | None = 0.08  # within this of the line only the slowest speed; None:
+    # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables.
+    # 0.08 m, tuned on random starts (3 × 150, seeds 11–13; never the 90-trial grid) with the
+    # field detector and the default reality: MAE θ 0.48 / 0.43 / 0.52° against 0.61 / 0.51 /
+    # 0.60° for one fastest step, MAE X unchanged (0.21 / 0.37 / 0.57 cm), 0.12 m worse
+    slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
+    # prediction past the latency, for the policy
+    compensate_latency: bool = True  # feed the policy the readings predicted past the latency
+    # fill missing (`MissingMarkers`)
+    max_missed_in_row: int = 5  # frames with both markers missing before the loop stops the mower
+    max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
+    missing_marker: str = "predict"  # a missing marker's reading: "predict" (moved) or "hold"
+    # the run
+    max_steps: int = MAX_EPISODE_STEPS  # 60 s at 5 Hz
+    dt_s: float = CONTROL_PERIOD_S
+    # gate (`ReadingGate`)
+    gate_residual_px: float = 4.0  # a reading no rigid mower explains this well is a miss (0: off)
+    gate_jump_m: float = 0.15  # a reading whose pose jumps further than this is a miss (0: off)
+    gate_turn_deg: float = 15.0  # ... or turns further than this in one frame (0: off)
+
+    def __post_init__(self) -> None:
+        if self.stop_rule not in STOP_RULES:
+            raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
+        if self.slow_zone_mode not in SLOW_ZONE_MODES:
+            raise ValueError(
+                f"slow_zone_mode must be 'keep_steering' or 'best_slow', "
+                f"got {self.slow_zone_mode!r}"
+            )
+        if self.max_missed_in_row < 1:
+            raise ValueError(f"max_missed_in_row must be ≥ 1, got {self.max_missed_in_row}")
+        if self.max_one_missed_in_row < self.max_missed_in_row:
+            raise ValueError(
+                f"max_one_missed_in_row ({self.max_one_missed_in_row}) must be ≥ "
+                f"max_missed_in_row ({self.max_missed_in_row}): one marker seen is better "
+                "than none"
+            )
+        if self.missing_marker not in MISSING_MARKER_MODES:
+            raise ValueError(
+                f"missing_marker must be 'predict' or 'hold', got {self.missing_marker!r}"
+            )
+
+
+@dataclass
+class Decision:
+    """What the loop decided for one frame."""
+
+    v: float
+    omega: float
+    action: int | None  # index into the action table; None for a stop or a wait
+    stop: bool
+    reason: str  # "", "observed_y", "markers_lost", "max_steps", "waiting_for_markers"
+    readings: np.ndarray  # the (held) reading used, (4,)
+    observed_pose: np.ndarray  # (3,) X m, Y m, θ rad estimated from the readings
+    missed: int  # markers missing in this frame (0..2)

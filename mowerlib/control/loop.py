@@ -1,0 +1,216 @@
+"""The closed loop: readings (or frames through a reader) → the stages → (v, ω) → a plant.
+
+One `ControlLoop` serves every setting: in-process simulation (`run_closed_loop` with a
+`SimulatedMower` and a sensor from `mowerlib.sim.sensors`), the virtual mower over MQTT (the
+same `run_closed_loop` with the lockstep rig's plant), and a webcam with a real mower. The
+loop only sees frames (or readings) and returns commands; the caller moves the mower.
+
+Stopping follows the paper: the mower stops when its *observed* Y — the pose estimated from
+the four readings by least squares — reaches the stop line (1 m); `mowerlib.control.stages`
+says what each stage adds on a real machine.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from mowerlib.control.config import ControlConfig, Decision
+from mowerlib.control.stages import (
+    LatencyPrediction,
+    MissingMarkers,
+    ReadingGate,
+    SlowZone,
+    StopRule,
+)
+from mowerlib.core import HISTORY_LENGTH, READING_SIZE
+from mowerlib.geometry import Geometry, GeometryConfig
+
+__all__ = ["ControlLoop", "LoopOutcome", "Plant", "Sensor", "one_sensor", "run_closed_loop"]
+
+
+class PolicyLike(Protocol):
+    def act(self, obs: np.ndarray) -> Any: ...
+
+
+class ControlLoop:
+    """The controller: feed it frames (with a reader) or readings; it returns `Decision`s."""
+
+    def __init__(
+        self,
+        policy: PolicyLike,
+        actions: np.ndarray | tuple,
+        geometry: Geometry | GeometryConfig | None = None,
+        reader: Callable[[np.ndarray], np.ndarray] | None = None,
+        config: ControlConfig | None = None,
+    ) -> None:
+        self.policy = policy
+        self.actions = np.asarray(actions, dtype=float)
+        if self.actions.ndim != 2 or self.actions.shape[1] != 2:
+            raise ValueError(f"actions must be an (A, 2) table of (v, ω), got {self.actions.shape}")
+        n_policy = getattr(policy, "n_actions", None)
+        if n_policy is not None and n_policy != len(self.actions):
+            raise ValueError(
+                f"the policy has {n_policy} actions but the loop's action table has "
+                f"{len(self.actions)}; use the table the policy was trained with"
+            )
+        if isinstance(geometry, GeometryConfig) or geometry is None:
+            geometry = Geometry(geometry or GeometryConfig())
+        self.geometry = geometry
+        self.reader = reader
+        self.config = config or ControlConfig()
+        self.slow_zone = SlowZone(self.actions, self.config)
+        self.stop_rule = StopRule(self.config)
+        self.reset()
+
+    def reset(self) -> None:
+        self.gate = ReadingGate(self.geometry, self.config)
+        self.misses = MissingMarkers(self.geometry, self.config)
+        self.prediction = LatencyPrediction(self.geometry, self.config)
+        self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY_LENGTH)
+        self.steps = 0
+        self.stopped = False
+        self.last_pose: np.ndarray | None = None
+
+    @property
+    def missed_total(self) -> int:
+        return self.misses.missed_total
+
+    @property
+    def rejected(self) -> int:
+        return self.gate.rejected
+
+    # ------------------------------------------------------------------ one frame
+    def step(self, frame: np.ndarray | None = None, readings: np.ndarray | None = None) -> Decision:
+        raw = self._readings_of(frame, readings)
+        self.steps += 1
+        missing, pose = self._gate(raw)
+        moved = self.prediction.moved(self.last_pose) if missing.any() else None
+        held, missed = self.misses.fill(raw, missing, moved)
+        if not np.isfinite(held).all():  # nothing seen yet for some marker: wait, don't move
+            return self._wait(held, missed)
+        if self.misses.lost:
+            return self._stop("markers_lost", held, missed)
+        self.last_pose = pose = self.geometry.estimate_pose(held)[0] if missing.any() else pose
+        if self.steps > self.config.max_steps:
+            return self._stop("max_steps", held, missed, pose)
+        rest = self.prediction.rest(pose)
+        if self.stop_rule.before_policy(pose):
+            return self._stop("observed_y", held, missed, pose)
+        obs = self._observation(self.prediction.policy_readings(held, rest))
+        action = self.slow_zone.choose(self.policy, obs, self.slow_zone.applies(rest[1]))
+        v, omega = (float(x) for x in self.actions[action])
+        if self.stop_rule.after_policy(rest, v):
+            return self._stop("observed_y", held, missed, pose)
+        self.prediction.record(v, omega)
+        return Decision(v, omega, action, False, "", held, pose, missed)
+
+    def _readings_of(self, frame: np.ndarray | None, readings: np.ndarray | None) -> np.ndarray:
+        if self.stopped:
+            raise RuntimeError("the loop has stopped the mower; call reset() for a new run")
+        if (frame is None) == (readings is None):
+            raise ValueError("give exactly one of frame (with a reader) or readings")
+        if frame is not None:
+            if self.reader is None:
+                raise ValueError("this loop has no reader (detector) to turn frames into readings")
+            readings = self.reader(frame)
+        raw = np.asarray(readings, dtype=float).reshape(-1)
+        if raw.shape != (READING_SIZE,):
+            raise ValueError(f"readings must be 4 numbers (u1, v1, u2, v2), got shape {raw.shape}")
+        return raw
+
+    def _gate(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Which of the four numbers count as missing, and the pose of a complete reading
+        that passed the gate (None otherwise: the pose comes from the filled reading)."""
+        missing = ~np.isfinite(raw)
+        if missing.any():
+            return missing, None
+        if not (self.gate.enabled and np.isfinite(self.misses.last).all()):
+            return missing, self.geometry.estimate_pose(raw)[0]
+        passed, pose = self.gate.check(raw, self.last_pose)
+        return (missing, pose) if passed else (np.ones(READING_SIZE, dtype=bool), None)
+
+    def _observation(self, readings: np.ndarray) -> np.ndarray:
+        """The policy's input (12,): its last three readings, oldest first."""
+        if not self.policy_history:
+            self.policy_history.extend([readings] * HISTORY_LENGTH)
+        else:
+            self.policy_history.append(readings)
+        return np.concatenate(list(self.policy_history)).astype(np.float32)
+
+    def _wait(self, held: np.ndarray, missed: int) -> Decision:
+        if self.misses.never_seen_too_long:
+            return self._stop("markers_lost", held, missed)
+        self.prediction.record(0.0, 0.0)
+        return Decision(0.0, 0.0, None, False, "waiting_for_markers", held,
+                        np.full(3, np.nan), missed)  # fmt: skip
+
+    def _stop(self, reason: str, held, missed: int, pose=None) -> Decision:
+        self.stopped = True
+        pose = np.full(3, np.nan) if pose is None else pose
+        return Decision(0.0, 0.0, None, True, reason, held, pose, missed)
+
+
+# ---------------------------------------------------------------------- a run
+class Plant(Protocol):
+    """What moves: a `SimulatedMower`, the lockstep rig's remote mower, a real one."""
+
+    pose: tuple[float, float, float]
+    trajectory: list
+
+    def apply(self, v: float, omega: float) -> Any: ...
+
+    def stop(self) -> Any: ...
+
+
+class Sensor(Protocol):
+    """What the camera sees at a pose, as the keyword `ControlLoop.step` takes it:
+    {"frame": image} (with the loop's reader) or {"readings": (4,)}."""
+
+    def observe(self, pose) -> dict[str, np.ndarray]: ...
+
+
+@dataclass
+class LoopOutcome:
+    """One closed-loop run."""
+
+    final_pose: tuple[float, float, float]
+    steps: int
+    reason: str
+    missed: int
+    trajectory: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+def run_closed_loop(
+    loop: ControlLoop,
+    plant: Plant,
+    sensor: Sensor | None = None,
+    *,
+    camera: Sensor | None = None,
+    truth: Sensor | None = None,
+) -> LoopOutcome:
+    """Drive `plant` with `loop` until the loop stops it, `sensor` seeing the plant's pose.
+    The final pose is where the mower comes to rest after the stop (commands in flight
+    included). `camera=` / `truth=` name the sensor by kind (a `RenderedCamera` through the
+    loop's reader, a `TruthReader`); give exactly one sensor."""
+    sensor = one_sensor(sensor, camera, truth)
+    loop.reset()
+    while True:
+        decision = loop.step(**sensor.observe(plant.pose))
+        if decision.stop:
+            plant.stop()
+            return LoopOutcome(plant.pose, loop.steps, decision.reason, loop.missed_total,
+                               list(plant.trajectory))  # fmt: skip
+        plant.apply(decision.v, decision.omega)
+
+
+def one_sensor(*given: Sensor | None) -> Sensor:
+    """The one sensor among `given` (the others None), or a clear error."""
+    sensors = [s for s in given if s is not None]
+    if len(sensors) != 1:
+        raise ValueError(f"give exactly one sensor (sensor, camera= or truth=), got {len(sensors)}")
+    return sensors[0]

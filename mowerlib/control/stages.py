@@ -1,0 +1,200 @@
+"""The control loop's stages, each a small object with its own `ControlConfig` fields.
+
+    readings ─gate─▶ fill missing ─▶ pose (least squares) ─▶ predict past latency
+             ─▶ policy (on the predicted readings) ─▶ slow zone ─▶ stop rule ─▶ (v, ω)
+
+- `ReadingGate` (`gate_residual_px`, `gate_jump_m`, `gate_turn_deg`): a complete reading
+  that no rigid mower explains (least-squares residual, e.g. a red flower taken for the stop
+  button), or whose pose jumps or turns further than the mower can in one frame, is a miss.
+- `MissingMarkers` (`missing_marker`, `max_missed_in_row`, `max_one_missed_in_row`): a missed
+  marker holds its last reading, or with "predict" is put where the last pose carried through
+  the command executed since says it is; too many misses in a row stop the mower. The longer
+  limit for one marker is measured: a red body around the red stop button made the field
+  detector lose the button for the last half metre of a trial, and five frames stopped the
+  mower 23 cm short.
+- `LatencyPrediction` (`assumed_latency_steps`, `compensate_latency`, `dt_s`): the commands
+  in flight; where the mower comes to rest if stopped now, and (a Smith predictor) the
+  readings the policy should act on, so a policy trained without delay sees the world as in
+  training.
+- `SlowZone` (`slow_zone_m`, `slow_zone_mode`): near the line only the slowest speed.
+- `StopRule` (`stop_y_m`, `stop_rule`): "paper" stops at the first observed Y ≥ the line;
+  "predictive" when the resting Y is nearer the line than one more step would land.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from mowerlib.control.config import ControlConfig
+from mowerlib.core import step_unicycle_one
+from mowerlib.geometry import Geometry
+
+__all__ = ["ReadingGate", "MissingMarkers", "LatencyPrediction", "SlowZone", "StopRule"]
+
+Pose = tuple[float, float, float]
+
+
+class ReadingGate:
+    """Rejects a complete reading that cannot be right; counts the rejections."""
+
+    def __init__(self, geometry: Geometry, config: ControlConfig) -> None:
+        self.geometry = geometry
+        self.config = config
+        gcfg = geometry.config
+        self.pixel_scale = np.array([gcfg.image_width, gcfg.image_height] * 2) / 2
+        self.rejected = 0
+
+    @property
+    def enabled(self) -> bool:
+        cfg = self.config
+        return cfg.gate_residual_px > 0 or cfg.gate_jump_m > 0 or cfg.gate_turn_deg > 0
+
+    def check(self, raw: np.ndarray, last_pose: np.ndarray | None) -> tuple[bool, np.ndarray]:
+        """(whether `raw` (4,) passes, its pose estimate (3,)) for a complete reading."""
+        cfg = self.config
+        pose = self.geometry.estimate_pose(raw)[0]
+        residual = np.abs((self.geometry.marker_centers(pose)[0] - raw) * self.pixel_scale).max()
+        implausible = cfg.gate_residual_px > 0 and residual > cfg.gate_residual_px
+        if last_pose is not None:
+            jump = np.hypot(*(pose[:2] - last_pose[:2]))
+            turn = math.degrees(abs(pose[2] - last_pose[2]))
+            implausible |= cfg.gate_jump_m > 0 and jump > cfg.gate_jump_m
+            implausible |= cfg.gate_turn_deg > 0 and turn > cfg.gate_turn_deg
+        self.rejected += bool(implausible)
+        return not implausible, pose
+
+
+class MissingMarkers:
+    """Fills a missing marker's reading and counts the misses."""
+
+    def __init__(self, geometry: Geometry, config: ControlConfig) -> None:
+        self.geometry = geometry
+        self.config = config
+        self.last = np.full(4, np.nan)  # the last complete (held) reading
+        self.missed_in_row = 0  # frames in a row with a marker (one or both) missing
+        self.lost_in_row = 0  # frames in a row with both markers missing
+        self.missed_total = 0
+
+    def fill(self, raw: np.ndarray, missing: np.ndarray, moved: Pose | None) -> tuple:
+        """(held reading (4,), markers missed 0..2). `moved`: the last pose estimate carried
+        through the command executed since, where a "predict" fill puts a missing marker."""
+        missed = int(missing[:2].any()) + int(missing[2:].any())
+        if missed == 1 and self.config.missing_marker == "predict" and moved is not None:
+            fill = self.geometry.marker_centers(np.array(moved))[0]
+        else:
+            fill = self.last
+        held = np.where(missing, fill, raw)
+        self.missed_in_row = self.missed_in_row + 1 if missed else 0
+        self.missed_total += missed
+        self.lost_in_row = self.lost_in_row + 1 if missed == 2 else 0
+        if np.isfinite(held).all():
+            self.last = held
+        return held, missed
+
+    @property
+    def lost(self) -> bool:
+        """Too many frames in a row without both markers, or without one."""
+        cfg = self.config
+        return (
+            self.lost_in_row >= cfg.max_missed_in_row
+            or self.missed_in_row >= cfg.max_one_missed_in_row
+        )
+
+    @property
+    def never_seen_too_long(self) -> bool:
+        """A marker not seen yet for `max_missed_in_row` frames."""
+        return self.missed_in_row >= self.config.max_missed_in_row
+
+
+class LatencyPrediction:
+    """The commands sent, newest last: the newest `assumed_latency_steps` are still in
+    flight, the one before them ran during the last control period."""
+
+    def __init__(self, geometry: Geometry, config: ControlConfig) -> None:
+        self.geometry = geometry
+        self.config = config
+        self.latency = config.assumed_latency_steps
+        self.sent: deque[tuple[float, float]] = deque(maxlen=self.latency + 1)
+
+    def record(self, v: float, omega: float) -> None:
+        self.sent.append((v, omega))
+
+    @property
+    def in_flight(self) -> list[tuple[float, float]]:
+        """Commands sent but not yet executed under the assumed latency, oldest first."""
+        return list(self.sent)[-self.latency :] if self.latency > 0 else []
+
+    def moved(self, pose: np.ndarray | None) -> Pose | None:
+        """`pose` carried through the command executed during the last period."""
+        if pose is None:
+            return None
+        lag = self.latency + 1
+        v, omega = self.sent[-lag] if len(self.sent) >= lag else (0.0, 0.0)
+        return step_unicycle_one(*(float(p) for p in pose), v, omega, self.config.dt_s)
+
+    def rest(self, pose: np.ndarray) -> Pose:
+        """Where the mower comes to rest if stopped now: `pose` through the commands in flight."""
+        rest = tuple(float(p) for p in pose)
+        for v, omega in self.in_flight:
+            rest = step_unicycle_one(*rest, v, omega, self.config.dt_s)
+        return rest
+
+    def policy_readings(self, held: np.ndarray, rest: Pose) -> np.ndarray:
+        """What the policy acts on: the readings at the resting pose (Smith predictor), or
+        the held ones when not compensating or nothing is in flight."""
+        if self.config.compensate_latency and self.in_flight:
+            return self.geometry.marker_centers(np.array(rest))[0]
+        return held
+
+
+class SlowZone:
+    """Within `slow_zone_m` of the line, only the slowest speed: the policy's steering at
+    it ("keep_steering") or its best slowest action ("best_slow")."""
+
+    def __init__(self, actions: np.ndarray, config: ControlConfig) -> None:
+        self.actions = actions
+        self.config = config
+        self.mask = np.isclose(actions[:, 0], actions[:, 0].min())  # the slowest actions
+        fastest_step = float(actions[:, 0].max()) * config.dt_s
+        self.length_m = fastest_step if config.slow_zone_m is None else config.slow_zone_m
+
+    def applies(self, y_rest: float) -> bool:
+        return self.length_m > 0 and y_rest >= self.config.stop_y_m - self.length_m
+
+    def choose(self, policy, obs: np.ndarray, slow: bool) -> int:
+        """The policy's action for `obs` (12,), limited to the slowest speed when `slow`."""
+        q_values = getattr(policy, "q_values", None)
+        if slow and self.config.slow_zone_mode == "best_slow" and q_values is not None:
+            q = np.asarray(q_values(obs), dtype=float).reshape(-1)  # (A,)
+            return int(np.argmax(np.where(self.mask, q, -np.inf)))
+        if q_values is not None:
+            action = int(np.argmax(np.asarray(q_values(obs), dtype=float).reshape(-1)))
+        else:
+            action = int(policy.act(obs))
+        if slow and not self.mask[action]:  # same steering, slowest speed
+            candidates = np.flatnonzero(self.mask)
+            omega = self.actions[action, 1]
+            action = int(candidates[np.argmin(np.abs(self.actions[candidates, 1] - omega))])
+        return action
+
+
+class StopRule:
+    """When the loop stops the mower at the line (`stop_y_m`)."""
+
+    def __init__(self, config: ControlConfig) -> None:
+        self.config = config
+
+    def before_policy(self, pose: np.ndarray) -> bool:
+        """The paper's rule: the observed Y has reached the line."""
+        return self.config.stop_rule == "paper" and pose[1] >= self.config.stop_y_m
+
+    def after_policy(self, rest: Pose, v: float) -> bool:
+        """The predictive rule: stopping now lands nearer the line than one more step of
+        speed `v` from the resting pose would."""
+        if self.config.stop_rule != "predictive":
+            return False
+        step_travel = v * self.config.dt_s * math.cos(rest[2])
+        return rest[1] >= self.config.stop_y_m - step_travel / 2

@@ -1,0 +1,57 @@
+"""The docking task once, on numpy and the standard library only: kinematics, the readings
+a step gives, how a step ends the episode, the curriculum reward's terms, the task's
+configuration and the constants the rest of the code shares.
+
+Used by the vector env, by the single env (on floats), by the reality model's plant and by
+the control loop's prediction; the projection itself is `mowerlib.geometry`'s.
+"""
+
+from mowerlib.core.config import DockingConfig, action_grid
+from mowerlib.core.kinematics import CONTROL_PERIOD_S, step_unicycle, step_unicycle_one
+from mowerlib.core.ops import ARRAY, SCALAR
+from mowerlib.core.reward import (
+    PAPER_PHASES,
+    REWARD_TERMS,
+    CurriculumPhase,
+    RewardConfig,
+    curriculum_reward,
+    reward_terms,
+)
+from mowerlib.core.task import (
+    FAILURES,
+    HISTORY_LENGTH,
+    MAX_EPISODE_STEPS,
+    OBSERVATION_SIZE,
+    READING_SIZE,
+    SUCCESS_THETA_DEG,
+    SUCCESS_X_M,
+    EndKind,
+    readings_from_boxes,
+    step_end,
+)
+
+__all__ = [
+    "ARRAY",
+    "SCALAR",
+    "CONTROL_PERIOD_S",
+    "CurriculumPhase",
+    "DockingConfig",
+    "EndKind",
+    "FAILURES",
+    "HISTORY_LENGTH",
+    "MAX_EPISODE_STEPS",
+    "OBSERVATION_SIZE",
+    "PAPER_PHASES",
+    "READING_SIZE",
+    "REWARD_TERMS",
+    "RewardConfig",
+    "SUCCESS_THETA_DEG",
+    "SUCCESS_X_M",
+    "action_grid",
+    "curriculum_reward",
+    "readings_from_boxes",
+    "reward_terms",
+    "step_end",
+    "step_unicycle",
+    "step_unicycle_one",
+]

@@ -1,0 +1,82 @@
+"""The docking task's step, once: readings from the markers' boxes, how a step ends the
+episode, and the constants every part shares.
+
+Written against an `ops` namespace (`mowerlib.core.ops`), so the vector env evaluates it on
+(N,) arrays and the single env on floats (its N = 1 case without numpy's per-call cost).
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+from typing import Any
+
+from mowerlib.core.ops import ARRAY
+
+__all__ = [
+    "READING_SIZE",
+    "HISTORY_LENGTH",
+    "OBSERVATION_SIZE",
+    "MAX_EPISODE_STEPS",
+    "SUCCESS_X_M",
+    "SUCCESS_THETA_DEG",
+    "FAILURES",
+    "EndKind",
+    "readings_from_boxes",
+    "step_end",
+]
+
+READING_SIZE = 4  # (u1, v1, u2, v2): the two markers' normalized box centers
+HISTORY_LENGTH = 3  # readings in one observation, oldest first
+OBSERVATION_SIZE = HISTORY_LENGTH * READING_SIZE
+MAX_EPISODE_STEPS = 300  # control periods (60 s at 5 Hz): twice the slowest straight approach
+SUCCESS_X_M = 0.04  # the paper's success at the stop: |X| < 4 cm ...
+SUCCESS_THETA_DEG = 7.0  # ... and |θ| < 7°
+SUCCESS_THETA_RAD = math.radians(SUCCESS_THETA_DEG)
+FAILURES = ("marker_out_of_view", "left_workspace_x", "left_workspace_y", "turned_away")
+
+
+class EndKind:
+    """How a step ended the episode; stored with each transition for relabelling."""
+
+    RUNNING = 0  # not ended (a time-limit truncation also stores RUNNING: it is not an outcome)
+    DOCKED = 1  # Y ≥ 1 m
+    FAILED = 2  # a marker left the image or the mower left the workspace
+
+
+def readings_from_boxes(boxes, ops: SimpleNamespace = ARRAY) -> tuple[tuple, Any]:
+    """The reading (u1, v1, u2, v2), each clipped to [−1, 1], and whether both markers'
+    boxes lie inside the image, from `boxes[k][m]`: k = u_min, v_min, u_max, v_max and
+    m = marker (the layout of `Geometry.marker_boxes_planar`, whose entries are (N,) arrays,
+    and of `Geometry.marker_boxes_one`, whose entries are floats)."""
+    (umin1, umin2), (vmin1, vmin2), (umax1, umax2), (vmax1, vmax2) = boxes
+    lo = ops.minimum(ops.minimum(umin1, umin2), ops.minimum(vmin1, vmin2))
+    hi = ops.maximum(ops.maximum(umax1, umax2), ops.maximum(vmax1, vmax2))
+    in_view = (lo >= -1.0) & (hi <= 1.0)
+    clip = ops.clip_unit
+    reading = (
+        clip((umin1 + umax1) * 0.5),
+        clip((vmin1 + vmax1) * 0.5),
+        clip((umin2 + umax2) * 0.5),
+        clip((vmin2 + vmax2) * 0.5),
+    )
+    return reading, in_view
+
+
+def step_end(x, y, theta, in_view, config, target_y: float, ops: SimpleNamespace = ARRAY):
+    """How a step to pose (x, y, θ) ends the episode: (`EndKind`, failures by name).
+
+    Docked when Y ≥ the target Y; otherwise failed when any named failure holds (a marker
+    out of the image, |X| out of `config.workspace_x_m`, Y below `config.workspace_y_min_m`,
+    |θ| above `config.max_heading_rad`). `config` is a `DockingConfig`.
+    """
+    docked = y >= target_y
+    failures = {
+        "marker_out_of_view": ops.logical_not(in_view),
+        "left_workspace_x": (x < config.workspace_x_m[0]) | (x > config.workspace_x_m[1]),
+        "left_workspace_y": y < config.workspace_y_min_m,
+        "turned_away": abs(theta) > config.max_heading_rad,
+    }
+    failed = failures["marker_out_of_view"] | failures["left_workspace_x"]
+    failed = (failed | failures["left_workspace_y"] | failures["turned_away"]) & (y < target_y)
+    return docked * EndKind.DOCKED + failed * EndKind.FAILED, failures

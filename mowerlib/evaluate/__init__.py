@@ -1,0 +1,55 @@
+"""Docking trials: an evaluation is a protocol × a world × a transport → trials → Table I.
+
+- `protocols`: named lists of `Trial`s (`PROTOCOLS`: paper90, random, random-wide);
+- `runners`: how trials run, one signature, all through `RUNNERS` (vector, single, loop —
+  the closed loop with a detector, the reality model and a transport, see `LoopSetup`);
+- `metrics`: `TrialResult`, Table I and the success rate;
+- `writers`: trials.csv, table1.csv, summary.json;
+- `api`: `evaluate_policy` and `evaluate_agent`, which run and write.
+"""
+
+from mowerlib.evaluate.api import evaluate_agent, evaluate_policy
+from mowerlib.evaluate.metrics import (
+    SUCCESS_THETA_DEG,
+    SUCCESS_X_CM,
+    TABLE1_COLUMNS,
+    TABLE1_ROWS,
+    TRIAL_COLUMNS,
+    TrialResult,
+    success_rate,
+    table1,
+)
+from mowerlib.evaluate.protocols import (
+    PROTOCOLS,
+    Trial,
+    paper90_trials,
+    protocol_trials,
+    random_trials,
+)
+from mowerlib.evaluate.runners import RUNNERS, TRANSPORTS, LoopSetup, loop_sensor, run_protocol
+from mowerlib.evaluate.writers import describe_setup, write_results
+
+__all__ = [
+    "Trial",
+    "TrialResult",
+    "PROTOCOLS",
+    "RUNNERS",
+    "protocol_trials",
+    "paper90_trials",
+    "run_protocol",
+    "table1",
+    "success_rate",
+    "write_results",
+    "evaluate_policy",
+    "evaluate_agent",
+    "LoopSetup",
+    "TRANSPORTS",
+    "random_trials",
+    "describe_setup",
+    "loop_sensor",
+    "SUCCESS_X_CM",
+    "SUCCESS_THETA_DEG",
+    "TABLE1_ROWS",
+    "TABLE1_COLUMNS",
+    "TRIAL_COLUMNS",
+]

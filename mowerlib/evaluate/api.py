@@ -1,0 +1,88 @@
+"""The entry points: run a protocol with a policy (or a trained agent) and write its files."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from mowerlib.core import OBSERVATION_SIZE, DockingConfig
+from mowerlib.evaluate.metrics import success_rate, table1
+from mowerlib.evaluate.runners import LoopSetup, PolicyFn, run_protocol
+from mowerlib.evaluate.writers import describe_setup, write_results
+
+__all__ = ["evaluate_policy", "evaluate_agent"]
+
+
+def evaluate_policy(
+    policy_fn: PolicyFn,
+    protocol: str = "paper90",
+    out_dir: str | os.PathLike | None = None,
+    *,
+    seed: int = 0,
+    docking_config: DockingConfig | None = None,
+    runner: str = "vector",
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
+    figures_dir: str | os.PathLike | None = None,
+    label: str = "",
+    extra: dict | None = None,
+) -> dict:
+    """`run_protocol`, then the summary; with `out_dir` also the files (trials.csv,
+    table1.csv, table1.md, table1.tex beside the paper's, summary.json) and Fig. 6 (into
+    `figures_dir`, default `out_dir`)."""
+    results = run_protocol(policy_fn, protocol, seed=seed, docking_config=docking_config,
+                           runner=runner, setup=setup, n_trials=n_trials)  # fmt: skip
+    info = {"protocol": protocol, "seed": seed, "runner": runner, **(extra or {})}
+    if setup is not None:
+        info["setup"] = describe_setup(setup)
+    if out_dir is None:
+        table = table1(results)
+        return {"success_rate": success_rate(results), "n_trials": len(results),
+                "table1": table, **info}  # fmt: skip
+    from mowerlib.report import draw_fig6, table1_latex, table1_markdown
+
+    summary = write_results(results, out_dir, info)
+    out = Path(out_dir)
+    (out / "table1.md").write_text(table1_markdown(summary["table1"], label or protocol))
+    (out / "table1.tex").write_text(table1_latex(summary["table1"], label or protocol))
+    fig_dir = Path(figures_dir) if figures_dir is not None else out
+    name = f"fig6_{label}.png" if label else "fig6.png"
+    draw_fig6([r.row() for r in results], fig_dir / name, title=label)
+    return summary
+
+
+def evaluate_agent(
+    agent_path: str | os.PathLike,
+    protocol: str = "paper90",
+    out_dir: str | os.PathLike | None = None,
+    seed: int = 0,
+    runner: str | None = None,
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
+    figures_dir: str | os.PathLike | None = None,
+    label: str = "",
+) -> dict:
+    """Load a trained agent and run `protocol` on the task it was trained on. Without a
+    `setup`: perfect readings in the training env (runner "vector"); with one: the closed loop
+    (runner "loop": detector, reality model, observed-Y stop, transport). Writes the files
+    into `out_dir` when given."""
+    from mowerlib.agent.checkpoint import Policy
+
+    policy = Policy.load(agent_path)
+    docking = policy.docking_config
+    policy.check_compatible(docking.action_array, OBSERVATION_SIZE)
+    runner = runner or ("loop" if setup is not None else "vector")
+    what = describe_setup(setup)["readings"] if setup is not None else "perfect"
+    return evaluate_policy(
+        policy if runner == "loop" else policy.act,
+        protocol,
+        out_dir,
+        seed=seed,
+        docking_config=docking,
+        runner=runner,
+        setup=setup,
+        n_trials=n_trials,
+        figures_dir=figures_dir,
+        label=label,
+        extra={"agent": str(agent_path), "observation": what},
+    )

@@ -1,0 +1,216 @@
+"""Runners: how the trials of a protocol are executed, all with one signature and all
+reached through `RUNNERS` (`run_protocol` looks the runner up there, whatever it is).
+
+    runner(policy, trials, docking, max_steps, setup, run_seed) -> [TrialResult]
+
+- `"vector"`: every trial at once in the numpy vector env (perfect readings, true-Y stop);
+  `policy` maps a batch of observations (N, 12) to action indices (N,).
+- `"single"`: one `MowerDockingEnv` per trial (the same task one observation at a time).
+- `"loop"`: the closed loop (`mowerlib.control`) per trial: the camera as installed (a
+  mounting error drawn once per run from `run_seed`), the detector on rendered frames or
+  perfect readings, the reality model's mower (seeded per trial), in process or over MQTT
+  through a lockstep rig; `policy` is an object with `act` (and `q_values` if it has them).
+
+A trial ends when Y ≥ 1 m (with perfect readings observed and true Y agree), on a failure (a
+marker left the image, the mower left the workspace) or at the time limit; the final offsets
+are those of the true pose at that moment (for the loop: where the mower comes to rest after
+the stop), the Y offset being final Y − 1 m.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mowerlib.control import ControlConfig, ControlLoop, run_closed_loop
+from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig, EndKind
+from mowerlib.evaluate.metrics import TrialResult
+from mowerlib.evaluate.protocols import Trial, protocol_trials
+from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.reality import REALITY_PRESETS, RealityConfig, SimulatedMower, mounted_camera
+
+__all__ = ["LoopSetup", "TRANSPORTS", "RUNNERS", "PolicyFn", "run_protocol", "loop_sensor"]
+
+PolicyFn = Callable[[np.ndarray], "int | np.ndarray"]
+Runner = Callable[..., list[TrialResult]]
+TRANSPORTS = ("inproc", "mqtt")
+MOUNTING_SEED = 7  # the installed camera's error: np.random.default_rng([run_seed, 7])
+_END_NAMES = {EndKind.DOCKED: "docked", EndKind.FAILED: "failed"}
+_LOOP_ENDS = {"observed_y": "docked", "markers_lost": "failed", "max_steps": "time_limit"}
+
+
+@dataclass(frozen=True)
+class LoopSetup:
+    """How the closed-loop runner sees and moves the mower (the "hardware" of the trials)."""
+
+    detector: Any = None  # a MarkerDetector (or weights path); None: perfect readings
+    style: str = "field"  # camera image style when a detector is in the loop
+    reality: RealityConfig = field(default_factory=lambda: REALITY_PRESETS["default"])
+    control: ControlConfig = field(default_factory=ControlConfig)
+    transport: str = "inproc"  # "inproc", or "mqtt" (lockstep through a real Mosquitto)
+    broker: str | None = None  # HOST:PORT of a broker with a lockstep node; None: start one
+
+    def __post_init__(self) -> None:
+        if self.transport not in TRANSPORTS:
+            raise ValueError(f"transport must be one of {TRANSPORTS}, got {self.transport!r}")
+        if self.style not in ("sim", "field"):
+            raise ValueError(f"style must be 'sim' or 'field', got {self.style!r}")
+
+
+def _no_setup(name: str, setup: LoopSetup | None) -> None:
+    if setup is not None:
+        raise ValueError(f"setup applies to the 'loop' runner only, not {name!r}")
+
+
+def _run_vector(
+    policy_fn: PolicyFn, trials: list[Trial], docking: DockingConfig, max_steps: int,
+    setup: LoopSetup | None = None, run_seed: int = 0,
+) -> list[TrialResult]:  # fmt: skip
+    """All trials at once in the vector env; each sub-env's first episode is its trial."""
+    from mowerlib.sim import MowerDockingVectorEnv
+
+    _no_setup("vector", setup)
+    n = len(trials)
+    venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=max_steps, config=docking)
+    poses = [(t.start_x_m, t.start_y_m, t.start_theta_deg) for t in trials]
+    obs, _ = venv.reset(seed=trials[0].seed if trials else 0, options={"pose": poses})
+    target_y = float(venv.geometry.target_pose[1])
+    final = np.full((n, 3), np.nan)
+    steps = np.zeros(n, dtype=int)
+    ends = [""] * n
+    running = np.ones(n, dtype=bool)
+    for _ in range(max_steps):
+        actions = np.asarray(policy_fn(obs), dtype=np.int64).reshape(n)
+        obs, _, terminated, truncated, info = venv.step(actions)
+        done = (terminated | truncated) & running
+        for i in np.flatnonzero(done):
+            final[i] = info["final_pose"][i]
+            steps[i] = info["episode_steps"][i]
+            ends[i] = _END_NAMES.get(int(info["end_kind"][i]), "time_limit")
+        running &= ~done
+        if not running.any():
+            break
+    return [
+        TrialResult(
+            t, final[i, 0], final[i, 1], math.degrees(final[i, 2]), int(steps[i]), ends[i], target_y
+        )  # fmt: skip
+        for i, t in enumerate(trials)
+    ]
+
+
+def _run_single(
+    policy_fn: PolicyFn, trials: list[Trial], docking: DockingConfig, max_steps: int,
+    setup: LoopSetup | None = None, run_seed: int = 0,
+) -> list[TrialResult]:  # fmt: skip
+    """One `MowerDockingEnv` per trial, one observation at a time."""
+    from mowerlib.sim import MowerDockingEnv
+
+    _no_setup("single", setup)
+    results = []
+    env = MowerDockingEnv(config=docking)
+    target_y = float(env.geometry.target_pose[1])
+    for t in trials:
+        obs, info = env.reset(
+            seed=t.seed, options={"pose": (t.start_x_m, t.start_y_m, t.start_theta_deg)}
+        )
+        end = "time_limit"
+        steps = 0
+        for steps in range(1, max_steps + 1):  # noqa: B007  (steps is read after the loop)
+            obs, _, terminated, _, info = env.step(int(policy_fn(obs)))
+            if terminated:
+                end = _END_NAMES[int(info["end_kind"])]
+                break
+        x, y, th = info["pose"]
+        results.append(TrialResult(t, x, y, math.degrees(th), steps, end, target_y))
+    return results
+
+
+def loop_sensor(setup: LoopSetup, installed: GeometryConfig, seed: int):
+    """The loop runner's sensor for one trial: frames of the installed camera (with the
+    detector as the loop's reader), or its perfect readings."""
+    from mowerlib.sim.sensors import RenderedCamera, TruthReader
+
+    if setup.detector is not None:
+        return RenderedCamera(setup.style, installed, seed=seed,
+                              image_noise_sigma=setup.reality.image_noise_sigma)  # fmt: skip
+    return TruthReader(installed, setup.reality, seed=seed)
+
+
+def _lockstep_rig(setup: LoopSetup):
+    """The rig a "mqtt" transport runs through (a context manager), None in process."""
+    if setup.transport != "mqtt":
+        return contextlib.nullcontext()
+    from mowerlib.mqtt.lockstep import LockstepRig
+
+    return LockstepRig.for_broker(setup.broker) if setup.broker else LockstepRig()
+
+
+def _run_loop(
+    policy: Any, trials: list[Trial], docking: DockingConfig, max_steps: int,
+    setup: LoopSetup | None = None, run_seed: int = 0,
+) -> list[TrialResult]:  # fmt: skip
+    """The closed loop per trial (see the module doc); the final pose is where the mower
+    comes to rest after the stop."""
+    setup = setup or LoopSetup()
+    detector = setup.detector
+    if isinstance(detector, str | os.PathLike):
+        from mowerlib.detect.infer import MarkerDetector
+
+        detector = MarkerDetector.load(detector)
+    reality = setup.reality
+    rng = np.random.default_rng([run_seed, MOUNTING_SEED])
+    installed = mounted_camera(docking.geometry, reality, rng)
+    control = dataclasses.replace(setup.control, max_steps=max_steps, dt_s=docking.dt_s)
+    geometry = Geometry(docking.geometry)  # what the software assumes
+    target_y = float(geometry.target_pose[1])
+    results = []
+    with _lockstep_rig(setup) as rig:
+        for t in trials:
+            start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
+            loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+            sensor = loop_sensor(setup, installed, t.seed)
+            if rig is not None:
+                out = rig.run(loop, start, reality, t.seed, sensor)
+            else:
+                mower = SimulatedMower(start, reality, docking.dt_s, np.random.default_rng(t.seed))
+                out = run_closed_loop(loop, mower, sensor)
+            x, y, th = out.final_pose
+            end = _LOOP_ENDS.get(out.reason, out.reason)
+            moves = out.steps - 1  # frames seen, less the last one that decided the stop
+            results.append(TrialResult(t, x, y, math.degrees(th), moves, end, target_y))
+    return results
+
+
+RUNNERS: dict[str, Runner] = {
+    "vector": _run_vector,
+    "single": _run_single,
+    "loop": _run_loop,
+}
+"""Runner name → runner(policy, trials, docking, max_steps, setup, run_seed) → results."""
+
+
+def run_protocol(
+    policy_fn: PolicyFn,
+    protocol: str = "paper90",
+    *,
+    seed: int = 0,
+    docking_config: DockingConfig | None = None,
+    runner: str = "vector",
+    max_steps: int = MAX_EPISODE_STEPS,
+    setup: LoopSetup | None = None,
+    n_trials: int | None = None,
+) -> list[TrialResult]:
+    """Run every trial of `protocol` (seeded by `seed`) with the named runner; see
+    `RUNNERS` for what each takes as the policy."""
+    if runner not in RUNNERS:
+        raise ValueError(f"unknown runner {runner!r}; known runners: {sorted(RUNNERS)}")
+    trials = protocol_trials(protocol, seed, n_trials)
+    docking = docking_config if docking_config is not None else DockingConfig()
+    return RUNNERS[runner](policy_fn, trials, docking, max_steps, setup, seed)

@@ -364,3 +364,42 @@ def test_cli_prelabel_without_weights_uses_the_colour_prelabeller(tmp_path, caps
     assert (tmp_path / "r" / "review_sheet.png").exists()
     report = import_export(tmp_path / "r" / "cvat_yolo_1.1.zip", tmp_path / "back")
     assert report["format"] == "cvat-yolo" and sum(report["counts"].values()) == 3
+
+
+@pytest.mark.parametrize(
+    ("source", "rule", "origin", "window"),
+    [
+        ((1280, 720), "letterbox", (0, 0), (1280, 720)),  # the camera's own aspect: resize only
+        ((640, 480), "letterbox", (-107, 0), (853, 480)),  # 4:3, grey bars left and right
+        ((640, 480), "crop", (0, 60), (640, 360)),  # 4:3, top and bottom cut
+        ((2560, 720), "letterbox", (0, -360), (2560, 1440)),  # 32:9, bars above and below
+        ((2560, 720), "crop", (640, 0), (1280, 720)),  # 32:9, sides cut
+    ],
+)
+def test_fit_rule_windows_and_exact_inverse(source, rule, origin, window):
+    from mowerlib.detect.fit import fit_boxes, fit_image
+
+    t = fit_transform(source, (320, 180), rule)
+    assert (t.origin, t.window) == (origin, window)
+    boxes = np.array([[0.0, 0.0, 10.0, 12.0], [source[0] / 2 - 7.25, 300.5, source[0] / 2, 320.0]])
+    np.testing.assert_allclose(t.inverse(t.forward(boxes)), boxes, atol=1e-9)
+    image = np.full((source[1], source[0], 3), 200, np.uint8)
+    fitted = fit_image(image, t)
+    assert fitted.shape == (180, 320, 3)
+    if rule == "letterbox" and origin != (0, 0):
+        assert (fitted == 114).any() and (fitted == 200).any()
+    else:
+        assert (fitted == 200).all()
+    moved, present, dropped = fit_boxes(boxes, np.array([True, True]), t)
+    assert dropped == (1 if rule == "crop" else 0)  # box 0, in the corner, is cut away
+    assert present.tolist() == [rule != "crop", True]
+
+
+def test_label_studio_tasks_refuse_photos_outside_the_document_root(tmp_path):
+    from mowerlib.detect.writers import write_label_studio_tasks
+
+    photo = tmp_path.parent / "elsewhere" / "p.jpg"
+    with pytest.raises(ValueError, match=r"p\.jpg is not under the document root"):
+        write_label_studio_tasks(tmp_path / "t.json", [photo], [(W, H)], np.ones((1, 2, 4)),
+                                 np.zeros((1, 2), bool), None, "m",
+                                 document_root=tmp_path)  # fmt: skip

@@ -163,6 +163,7 @@ class PhotoProposals:
     scores: np.ndarray | None  # (N, 2) detector confidences; None for the colour pre-labeller
     source: str  # "detector <weights>" or "colour"
     fit: str  # the fit rule that made the detector's images
+    size: tuple[int, int] = (320, 180)  # (W, H) of the detector's images
 
     def fitted(self, i: int, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
         """Photo i as the detector saw it (H, W, 3) RGB, and the proposals on it (2, 4)."""
@@ -225,7 +226,8 @@ def propose_photos(
             boxes[i] = np.where(hit[j][:, None], np.clip(photo, 0, [w, h, w, h]), np.nan)
             found[i], scores[i] = hit[j], np.where(hit[j], conf[j], np.nan)
     source = f"detector {weights}" if detector is not None else "colour"
-    return PhotoProposals(files, sizes, boxes, found, scores if detector else None, source, fit)
+    scores = scores if detector else None
+    return PhotoProposals(files, sizes, boxes, found, scores, source, fit, size)
 
 
 def score_proposals(
@@ -282,7 +284,7 @@ def prelabel_folder(
     cvat = write_cvat_yolo(out / "cvat_yolo_1.1", proposals.images, proposals.sizes,
                            proposals.boxes_px, proposals.found, with_images)  # fmt: skip
     shown = range(min(review_n, len(proposals.images)))
-    fitted = [proposals.fitted(i, (320, 180)) for i in shown]
+    fitted = [proposals.fitted(i, proposals.size) for i in shown]
     shown_scores = None if proposals.scores is None else proposals.scores[list(shown)]
     sheet_path = review_sheet_path or out / "review_sheet.png"
     sheet = review_sheet(np.stack([f[0] for f in fitted]), np.stack([f[1] for f in fitted]),

@@ -114,6 +114,9 @@ def write_label_studio_tasks(
     root = Path(document_root) if document_root is not None else Path(images[0]).parent.parent
     tasks = []
     for i, image in enumerate(images):
+        if not Path(image).resolve().is_relative_to(root.resolve()):
+            raise ValueError(f"{image} is not under the document root {root}: Label Studio's "
+                             "local storage serves only files below its document root")  # fmt: skip
         relative = Path(image).resolve().relative_to(root.resolve()).as_posix()
         tasks.append(label_studio_task(image_root_url + relative, sizes[i], boxes_px[i], found[i],
                                        None if scores is None else scores[i], model_version,

@@ -92,7 +92,7 @@ def detect_format(root: str | Path) -> str:
         f"{root}: no known labelling export here (found {found}); expected data.yaml "
         "(Ultralytics), obj.names + obj.data (CVAT YOLO 1.1), classes.txt + labels/ (Label "
         "Studio YOLO), result.json (Label Studio COCO), annotations/instances_*.json (CVAT "
-        "COCO 1.0) or a COCO *.json"
+        "COCO 1.0), a COCO *.json or a Label Studio JSON task list"
     )
 
 

@@ -19,7 +19,7 @@ import pytest
 
 from mowerlib.detect.exports import detect_format, import_export
 from mowerlib.detect.fit import fit_transform
-from mowerlib.detect.labels import LabelError, load_split
+from mowerlib.detect.labels import LabelError, load_split, read_labels_by_name
 
 W, H = 1280, 720
 # per photo: normalized (cx, cy, w, h) of stop_button and logo; None = absent
@@ -141,19 +141,6 @@ BUILDERS = {
 }
 
 
-def _imported(out):
-    """All imported photos by name: boxes (2, 4) normalized x0, y0, x1, y1, present (2,)."""
-    found = {}
-    for split in ("train", "val", "test"):
-        if not (out / "images" / split).is_dir():
-            continue
-        data = load_split(out, split)
-        names = sorted(p.stem for p in (out / "images" / split).iterdir())
-        for name, boxes, present in zip(names, data.boxes, data.present, strict=True):
-            found[name] = (boxes / [320, 180, 320, 180], present)
-    return found
-
-
 def _expected(box, whole_pixels):
     cx, cy, bw, bh = box
     x0, y0, x1, y1 = cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2
@@ -171,7 +158,7 @@ def test_each_tool_export_is_detected_and_imported_exactly(tmp_path, fmt):
     assert report["format"] == fmt
     assert sum(report["counts"].values()) == len(TRUTH)
     assert report["markers"] == {"stop_button": 3, "logo": 3}
-    imported = _imported(tmp_path / "ours")
+    imported = read_labels_by_name(tmp_path / "ours")
     for name, truth in zip(names, TRUTH, strict=True):
         boxes, present = imported[name]
         for k, box in enumerate(truth):
@@ -300,7 +287,7 @@ def test_a_zipped_export_is_unpacked_and_images_can_come_from_elsewhere(tmp_path
         import_export(archive, tmp_path / "no")
     report = import_export(archive, tmp_path / "ours", image_dir=photos)
     assert report["format"] == "cvat-yolo" and report["source"] == str(archive)
-    assert set(_imported(tmp_path / "ours")) == set(names)
+    assert set(read_labels_by_name(tmp_path / "ours")) == set(names)
 
 
 def test_an_unknown_folder_says_what_each_format_needs(tmp_path):
@@ -326,7 +313,7 @@ def test_a_zip_of_the_export_folder_itself_is_found(tmp_path):
             zf.write(p, p.relative_to(tmp_path))  # one top folder inside the zip
     report = import_export(archive, tmp_path / "ours")
     assert report["format"] == "label-studio-coco"
-    assert set(_imported(tmp_path / "ours")) == set(names)
+    assert set(read_labels_by_name(tmp_path / "ours")) == set(names)
 
 
 def test_cli_import_names_the_format_and_the_split(tmp_path, capsys):

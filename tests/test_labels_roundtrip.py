@@ -10,7 +10,7 @@ import pytest
 from mowerlib.detect.dataset import make_field_photos
 from mowerlib.detect.exports import import_export
 from mowerlib.detect.infer import MarkerDetector
-from mowerlib.detect.labels import LabelError, load_split
+from mowerlib.detect.labels import LabelError, load_split, read_labels_by_name
 from mowerlib.detect.prelabel import prelabel_folder, propose_photos, score_proposals
 from mowerlib.detect.train import DetectorTrainConfig, train_detector
 from mowerlib.results import PROJECT_ROOT
@@ -28,15 +28,15 @@ def reviewed(tmp_path_factory):
     return root, photos, summary
 
 
-def _imported_normalized(out):
-    """name → (boxes (2, 4) normalized x0, y0, x1, y1, present) over every split."""
-    found = {}
-    for split in ("train", "val", "test"):
-        data = load_split(out, split)
-        names = sorted(p.stem for p in (out / "images" / split).iterdir())
-        for name, boxes, present in zip(names, data.boxes, data.present, strict=True):
-            found[name] = (boxes / [320, 180, 320, 180], present)
-    return found
+def _assert_imported_exactly(out, expected):
+    """Every photo imported, each with exactly the expected boxes {class: (4,) normalized}."""
+    imported = read_labels_by_name(out)
+    assert set(imported) == set(expected)
+    for name, by_class in expected.items():
+        boxes, present = imported[name]
+        assert present.tolist() == [k in by_class for k in range(2)], name
+        for k, box in by_class.items():
+            np.testing.assert_allclose(boxes[k], box, atol=1e-6)
 
 
 def _xyxy(cx, cy, w, h):
@@ -99,7 +99,7 @@ def test_cvat_round_trip_gives_exactly_the_corrected_boxes(reviewed, tmp_path):
                 zf.write(p, p.relative_to(edit).as_posix())
     report = import_export(export, tmp_path / "ours", split_fractions=(0.5, 0.5, 0.0))
     assert report["format"] == "cvat-yolo" and report["counts"] == {"train": 3, "val": 3}
-    imported = _imported_normalized(tmp_path / "ours")
+    imported = read_labels_by_name(tmp_path / "ours")
     proposals = summary["proposals"]
     for i, path in enumerate(proposals.images):
         boxes, present = imported[path.stem]
@@ -162,13 +162,7 @@ def test_label_studio_round_trip_gives_exactly_the_corrected_boxes(reviewed, tmp
     report = import_export(export, tmp_path / "ours", split_seed=5)
     assert report["format"] == "label-studio-yolo"
     assert report["classes"] == {"stop_button": "stop_button", "logo": "logo"}
-    imported = _imported_normalized(tmp_path / "ours")
-    assert set(imported) == set(expected)
-    for name, boxes_by_class in expected.items():
-        boxes, present = imported[name]
-        assert present.tolist() == [k in boxes_by_class for k in range(2)]
-        for k, box in boxes_by_class.items():
-            np.testing.assert_allclose(boxes[k], box, atol=1e-6)
+    _assert_imported_exactly(tmp_path / "ours", expected)
 
 
 def test_colour_prelabeller_is_the_fallback_without_a_detector(reviewed, tmp_path):
@@ -249,13 +243,7 @@ def test_label_studio_json_export_round_trip_is_exact(reviewed, tmp_path, flavou
     assert report["format"] == "label-studio-json"
     assert report["unlabelled_tasks_left_out"] == (1 if flavour == "JSON" else 0)
     expected = _expected_from(tasks)
-    imported = _imported_normalized(tmp_path / "ours")
-    assert set(imported) == set(expected)
-    for name, by_class in expected.items():
-        boxes, present = imported[name]
-        assert present.tolist() == [k in by_class for k in range(2)]
-        for k, box in by_class.items():
-            np.testing.assert_allclose(boxes[k], box, atol=1e-6)
+    _assert_imported_exactly(tmp_path / "ours", expected)
 
 
 def test_label_studio_json_errors_name_the_task_line(reviewed, tmp_path):

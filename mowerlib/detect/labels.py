@@ -33,6 +33,7 @@ __all__ = [
     "write_data_yaml",
     "read_data_yaml",
     "load_split",
+    "read_labels_by_name",
 ]
 
 SPLITS = ("train", "val", "test")
@@ -251,3 +252,16 @@ def load_split(root: str | Path, split: str, size: tuple[int, int] = (320, 180))
         images[i] = bgr[..., ::-1]
         boxes[i], present[i] = read_label_file(root / "labels" / split / f"{path.stem}.txt", size)
     return LabelledSplit(images, boxes, present, list(MARKER_NAMES))
+
+
+def read_labels_by_name(root: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every image of a YOLO dataset by file stem, over all splits: its boxes (2, 4) x0, y0,
+    x1, y1 normalized to the image (NaN where absent) and present (2,), without reading the
+    images."""
+    root = Path(root)
+    out = {}
+    for split in SPLITS:
+        folder = root / "images" / split
+        for path in _image_files(folder) if folder.is_dir() else []:
+            out[path.stem] = read_label_file(root / "labels" / split / f"{path.stem}.txt", (1, 1))
+    return out

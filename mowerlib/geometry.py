@@ -273,8 +273,10 @@ class Geometry:
             for m in range(2)
         )
 
-    def _corners_camera_one(self, x: float, y: float, theta: float) -> list[list[tuple]]:
-        """Camera coordinates (x, y, z) of each marker's corners for one pose, in pure Python."""
+    def _corner_uv_one(self, x: float, y: float, theta: float, behind_ok: bool):
+        """Pure-Python (us, vs) of each marker's four corners for one pose, per marker; a
+        corner at or behind the camera is clamped to a depth of 1 µm with `behind_ok`, else
+        the result is None."""
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._r
         px, py, _ = self._p
         dz = self._dz
@@ -285,10 +287,20 @@ class Geometry:
         az = r20 * dx + r21 * dy + r22 * dz
         fx, fy, fz = -r00 * s + r01 * c, -r10 * s + r11 * c, -r20 * s + r21 * c
         lx, ly, lz = -r00 * c - r01 * s, -r10 * c - r11 * s, -r20 * c - r21 * s
-        return [
-            [(ax + a * fx + b * lx, ay + a * fy + b * ly, az + a * fz + b * lz) for a, b in corners]
-            for corners in self._corners
-        ]
+        kw, kh = self._kw, self._kh
+        markers = []
+        for corners in self._corners:
+            us, vs = [], []
+            for a, b in corners:
+                zc = az + a * fz + b * lz
+                if zc <= 1e-6:
+                    if not behind_ok:
+                        return None
+                    zc = 1e-6
+                us.append((ax + a * fx + b * lx) / zc * kw)
+                vs.append((ay + a * fy + b * ly) / zc * kh)
+            markers.append((us, vs))
+        return markers
 
     def marker_boxes_one(self, x: float, y: float, theta: float) -> tuple[tuple[float, ...], ...]:
         """Pure-Python bounding boxes for one pose, laid out as `marker_boxes_planar`'s:
@@ -297,23 +309,21 @@ class Geometry:
         Same numbers as `marker_boxes` (tested); used where numpy's per-call overhead dominates
         (the single env's step). Returns +inf coordinates when a marker is behind the camera.
         """
-        kw, kh = self._kw, self._kh
-        boxes = []
-        for corners in self._corners_camera_one(x, y, theta):
-            if min(zc for _, _, zc in corners) <= 1e-6:
-                return ((math.inf,) * 2,) * 4
-            us = [cx / zc * kw for cx, _, zc in corners]
-            vs = [cy / zc * kh for _, cy, zc in corners]
-            boxes.append((min(us), min(vs), max(us), max(vs)))
-        return tuple(zip(*boxes, strict=True))
+        markers = self._corner_uv_one(x, y, theta, behind_ok=False)
+        if markers is None:
+            return ((math.inf,) * 2,) * 4
+        (us1, vs1), (us2, vs2) = markers
+        return (
+            (min(us1), min(us2)),
+            (min(vs1), min(vs2)),
+            (max(us1), max(us2)),
+            (max(vs1), max(vs2)),
+        )
 
     def marker_quads_one(self, x: float, y: float, theta: float) -> list[list[tuple[float, float]]]:
         """Pure-Python corner coordinates (u, v) of both markers for one pose (for rendering)."""
-        kw, kh = self._kw, self._kh
-        return [
-            [(cx / max(zc, 1e-6) * kw, cy / max(zc, 1e-6) * kh) for cx, cy, zc in corners]
-            for corners in self._corners_camera_one(x, y, theta)
-        ]
+        markers = self._corner_uv_one(x, y, theta, behind_ok=True)
+        return [list(zip(us, vs, strict=True)) for us, vs in markers]
 
     # ------------------------------------------------------------------ general points
     def mower_to_world(self, pose: np.ndarray, local: np.ndarray) -> np.ndarray:

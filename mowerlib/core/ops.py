@@ -26,25 +26,27 @@ def _sinc_scalar(x: float) -> float:
     return math.sin(x) / x if abs(x) > SINC_SERIES_BELOW else 1.0 - x * x / 6
 
 
-def _clip_scalar(r: float) -> float:
-    return -1.0 if r < -1.0 else 1.0 if r > 1.0 else r
+def _clip_reading_scalar(reading: tuple) -> tuple:
+    return tuple(-1.0 if r < -1.0 else 1.0 if r > 1.0 else r for r in reading)
 
 
 ARRAY = SimpleNamespace(
     sin=np.sin,
     cos=np.cos,
     sinc=lambda x: np.sinc(x / np.pi),  # numpy's sinc is the normalized sin(πx)/(πx)
-    minimum=np.minimum,
     maximum=np.maximum,
+    min4=lambda a, b, c, d: np.minimum(np.minimum(a, b), np.minimum(c, d)),
+    max4=lambda a, b, c, d: np.maximum(np.maximum(a, b), np.maximum(c, d)),
     logical_not=np.logical_not,
-    clip_unit=lambda r: np.clip(r, -1.0, 1.0),
+    clip_reading=lambda rows: np.clip(np.stack(rows), -1.0, 1.0),  # (4, N)
 )
 SCALAR = SimpleNamespace(
     sin=math.sin,
     cos=math.cos,
     sinc=_sinc_scalar,
-    minimum=min,
     maximum=max,
+    min4=min,
+    max4=max,
     logical_not=operator.not_,
-    clip_unit=_clip_scalar,
+    clip_reading=_clip_reading_scalar,  # a tuple of 4 floats
 )

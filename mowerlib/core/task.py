@@ -46,21 +46,20 @@ class EndKind:
 
 def readings_from_boxes(boxes, ops: SimpleNamespace = ARRAY) -> tuple[tuple, Any]:
     """The reading (u1, v1, u2, v2), each clipped to [−1, 1], and whether both markers'
-    boxes lie inside the image, from `boxes[k][m]`: k = u_min, v_min, u_max, v_max and
-    m = marker (the layout of `Geometry.marker_boxes_planar`, whose entries are (N,) arrays,
-    and of `Geometry.marker_boxes_one`, whose entries are floats)."""
+    boxes lie inside the image, from `boxes[k][m]`: k = u_min, v_min, u_max, v_max and m =
+    marker. Arrays: the layout of `Geometry.marker_boxes_planar` (entries (N,)), reading
+    (4, N); floats: that of `Geometry.marker_boxes_one`, reading a tuple."""
     (umin1, umin2), (vmin1, vmin2), (umax1, umax2), (vmax1, vmax2) = boxes
-    lo = ops.minimum(ops.minimum(umin1, umin2), ops.minimum(vmin1, vmin2))
-    hi = ops.maximum(ops.maximum(umax1, umax2), ops.maximum(vmax1, vmax2))
-    in_view = (lo >= -1.0) & (hi <= 1.0)
-    clip = ops.clip_unit
-    reading = (
-        clip((umin1 + umax1) * 0.5),
-        clip((vmin1 + vmax1) * 0.5),
-        clip((umin2 + umax2) * 0.5),
-        clip((vmin2 + vmax2) * 0.5),
+    in_view = (ops.min4(umin1, umin2, vmin1, vmin2) >= -1.0) & (
+        ops.max4(umax1, umax2, vmax1, vmax2) <= 1.0
     )
-    return reading, in_view
+    centers = (
+        (umin1 + umax1) * 0.5,
+        (vmin1 + vmax1) * 0.5,
+        (umin2 + umax2) * 0.5,
+        (vmin2 + vmax2) * 0.5,
+    )
+    return ops.clip_reading(centers), in_view
 
 
 def step_end(x, y, theta, in_view, config, target_y: float, ops: SimpleNamespace = ARRAY):

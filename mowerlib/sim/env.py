@@ -20,8 +20,8 @@ from mowerlib.core import (
     readings_from_boxes,
     reward_terms,
     step_end,
-    step_unicycle_one,
 )
+from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.geometry import Geometry
 from mowerlib.sim.render import ColorMarkerReader, SimRenderer
 
@@ -186,6 +186,8 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         self._curriculum_phase = int(curriculum_phase)
 
         self._actions = tuple((float(v), float(w)) for v, w in self.config.actions)
+        # per-action (chord, half turn, turn) of the exact arc step, as the vector env's
+        self._arcs = tuple(arc_terms(v, w, self.config.dt_s, SCALAR) for v, w in self._actions)
         self.action_space = spaces.Discrete(len(self._actions))
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(OBSERVATION_SIZE,), dtype=np.float32)
 
@@ -193,7 +195,7 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
             float(self.geometry.target_readings[1]),
             float(self.geometry.target_readings[3]),
         )
-        self._target_y = self.geometry.target_pose[1]
+        self._target_y = float(self.geometry.target_pose[1])  # a float: the step runs on floats
         self._pose = (0.0, 0.0, 0.0)
         self._history: list[float] = []
         self._reading = (0.0, 0.0, 0.0, 0.0)
@@ -222,9 +224,8 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         index = check_action_index(action, len(self._actions))
-        v, omega = self._actions[index]
         cfg = self.config
-        x, y, theta = step_unicycle_one(*self._pose, v, omega, cfg.dt_s)
+        x, y, theta = advance(*self._pose, *self._arcs[index], SCALAR)
         self._pose = (x, y, theta)
         self.trajectory.append(self._pose)
 
@@ -258,7 +259,7 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         reading, in_view = readings_from_boxes(boxes, SCALAR)
         if self.observation_source == "image":
             raw = self._read_image(x, y, theta, previous)
-            reading = tuple(0.0 if math.isnan(r) else SCALAR.clip_unit(r) for r in raw)
+            reading = SCALAR.clip_reading(tuple(0.0 if math.isnan(r) else r for r in raw))
         return reading, in_view  # type: ignore[return-value]
 
     def _read_image(

@@ -192,8 +192,7 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray]:
         """Readings as rows (u1, v1, u2, v2) × N clipped to [-1, 1], and whether in view (N,)."""
         boxes = self.geometry.marker_boxes_planar(x, y, th)  # (4, 2, N): u_min, v_min, u_max, v_max
-        reading, in_view = readings_from_boxes(boxes)
-        return np.stack(reading), in_view  # (4, N), (N,)
+        return readings_from_boxes(boxes)  # (4, N), (N,)
 
     def _first_obs(self, poses: np.ndarray) -> np.ndarray:
         """The history at reset for poses (K, 3), as (12, K): the first reading three times."""

@@ -497,8 +497,10 @@ def run_dock(broker, mower_id, video, agent):
 
 def test_dock_runs_the_loop_on_a_video_and_stops_at_the_line(broker, tmp_path):
     video = approach_video(tmp_path)
+    # lockstep timing is not under test: a loaded machine's late tick must not be stale
     node = MowerNode(broker.endpoint("mower", "dock"),
-                     MowerNodeConfig(mower_id="dock", mode="lockstep", reality=IDEAL))
+                     MowerNodeConfig(mower_id="dock", mode="lockstep", reality=IDEAL,
+                                     max_age_s=2.0, watchdog_s=5.0))  # fmt: skip
     with node:
         run = run_dock(broker, "dock", video, "p-controller")
         assert run.returncode == 0, run.stdout + run.stderr
@@ -517,7 +519,8 @@ def test_dock_loads_an_agent_checkpoint(broker, tmp_path):
     network = QNetwork(docking.action_array, np.zeros(12), np.ones(12))  # untrained
     checkpoint = Policy(network, docking).save(tmp_path / "agent.pt")
     node = MowerNode(broker.endpoint("mower", "agent"),
-                     MowerNodeConfig(mower_id="agent", mode="lockstep", reality=IDEAL))
+                     MowerNodeConfig(mower_id="agent", mode="lockstep", reality=IDEAL,
+                                     max_age_s=2.0, watchdog_s=5.0))  # fmt: skip
     with node:
         run = run_dock(broker, "agent", approach_video(tmp_path), str(checkpoint))
         assert "dock: stopped after" in run.stdout, run.stdout + run.stderr

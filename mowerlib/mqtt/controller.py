@@ -80,6 +80,7 @@ class ControllerClient:
         self.record_ticks = False
         self._publish_lock = threading.Lock()
         self._closing = False
+        self._announced = None  # paho's MessageInfo of the last `online` status
         self.client = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -90,9 +91,14 @@ class ControllerClient:
                                             self.callback_errors)  # fmt: skip
         self.client.on_message = guarded(self._on_message, "controller", self.callback_errors)
         connect(self.client, self.endpoint)
-        if wait_s is not None and not self.connected.wait(wait_s):
-            self.client.loop_stop()
-            raise TimeoutError(f"controller could not connect to {self.endpoint} in {wait_s} s")
+        if wait_s is not None:
+            if not self.connected.wait(wait_s):
+                self.client.loop_stop()
+                raise TimeoutError(f"controller could not connect to {self.endpoint} in "
+                                   f"{wait_s} s")  # fmt: skip
+            # the broker has the session's announcement before the first command: the
+            # mower hears of the session before any command of it
+            self._announced.wait_for_publish(wait_s)
         return self
 
     def close(self) -> None:
@@ -127,7 +133,8 @@ class ControllerClient:
         t = self.topics
         client.subscribe([(t.state, 0), (t.status_mower, 1)])
         with self._publish_lock:
-            client.publish(t.status_controller, self._status("online"), qos=1, retain=True)
+            self._announced = client.publish(t.status_controller, self._status("online"),
+                                             qos=1, retain=True)  # fmt: skip
             self.connects += 1
         log.info("controller %s: connected (session %s)", self.client_id, self.session)
         self.connected.set()

@@ -304,6 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--executed", default=None, help="where executed notebooks go")
     rep.add_argument("--only", nargs="*", help="notebook names or stems to run")
     rep.set_defaults(func=_cmd_reproduce)
+    from mowerlib.sweep import add_sweep_arguments, main_sweep
+
+    sweep = sub.add_parser("sweep", help="run a grid of pipeline stages on Ray (resumable)")
+    add_sweep_arguments(sweep)
+    sweep.set_defaults(func=main_sweep)
     return parser
 
 

@@ -1,0 +1,147 @@
+"""Sweeps on Ray (`mowerlib sweep`): a local Ray on loopback, resuming, failures, a two-node
+cluster that loses a node. Ray runs inside a network and process namespace of the test's
+own (`unshare`), so every server it starts listens on 127.0.0.1 and every process it starts
+ends with the test."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from mowerlib.results import PROJECT_ROOT
+from mowerlib.sweep import SweepSpec, load_spec, point_id, run_sweep
+
+AGENT = PROJECT_ROOT / "results" / "agent.pt"
+LOOPBACK = ("127.0.0.1:", "::ffff:127.0.0.1:")
+
+
+def in_namespace(*argv, timeout=900):
+    """`argv` in a fresh network namespace (only `lo`) and PID namespace."""
+    cmd = ["unshare", "--net", "--pid", "--fork", "--mount-proc", "sh", "-c",
+           'ip link set lo up && exec "$@"', "sh", *map(str, argv)]  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+
+
+def evaluate_spec(tmp_path, seeds, n=20, **params):
+    spec = {"name": "evals", "stages": ["evaluate"], "grid": {"seed": seeds},
+            "params": {"evaluate": {"agent": str(AGENT), "protocol": "random", "n": n,
+                                    "reality": "default", **params}},
+            "max_retries": 2, "aggregate": "table1"}  # fmt: skip
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+def test_spec_errors_say_what_is_wrong(tmp_path):
+    with pytest.raises(ValueError, match="stages must be some of"):
+        SweepSpec("x", ("teleport",), {"seed": [0]})
+    with pytest.raises(ValueError, match="grid.seed must be a non-empty list"):
+        SweepSpec("x", ("agent",), {"seed": []})
+    with pytest.raises(ValueError, match="params for stages not in the sweep"):
+        SweepSpec("x", ("agent",), {"seed": [0]}, params={"evaluate": {}})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\nstages: [agent]\ngrid: {seed: [0]}\nworkers: 9\n")
+    with pytest.raises(ValueError, match=r"bad.yaml: unknown keys \['workers'\]"):
+        load_spec(bad)
+    assert point_id({"seed": 3}) == point_id({"seed": 3}) != point_id({"seed": 4})
+    assert SweepSpec("x", ("agent",), {"seed": [0, 1], "level": [1, 2]}).points() == [
+        {"level": 1, "seed": 0}, {"level": 1, "seed": 1}, {"level": 2, "seed": 0},
+        {"level": 2, "seed": 1}]  # fmt: skip
+
+
+def test_a_failing_point_is_reported_and_the_rest_go_on(tmp_path):
+    """Sequential runner: a point whose agent does not exist fails after its retries, with
+    the error; the others finish; a rerun skips the finished and retries the failed."""
+    spec = load_spec(evaluate_spec(tmp_path, [0, 1], n=5))
+    grid = {"seed": [0, 1], "evaluate.agent": [str(AGENT), str(tmp_path / "nope.pt")]}
+    bad = SweepSpec(spec.name, spec.stages, grid, spec.params, max_retries=1,
+                    aggregate="table1")  # fmt: skip
+    first = run_sweep(bad, tmp_path / "out", sequential=True, progress=False)
+    assert (first["tasks"], first["finished"], first["failed"]) == (4, 2, 2)
+    failed = [t for t in first["per_task"] if t["status"] == "failed"]
+    assert all(t["point"]["evaluate.agent"].endswith("nope.pt") and "nope.pt" in t["error"]
+               for t in failed)  # fmt: skip
+    assert not any(p.name.startswith(".") for p in (tmp_path / "out" / "points").rglob("*"))
+    assert first["aggregate"]["n_seeds"] == 2  # the two that finished
+    again = run_sweep(bad, tmp_path / "out", sequential=True, progress=False)
+    assert (again["skipped"], again["failed"]) == (2, 2)  # finished work is not redone
+
+
+def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
+    out = tmp_path / "smoke"
+    argv = [sys.executable, "-m", "mowerlib.cli", "sweep", PROJECT_ROOT / "sweeps" / "smoke.yaml",
+            "--out", out, "--num-cpus", 2, "--quiet"]  # fmt: skip
+    run = in_namespace(*argv)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["tasks"], summary["finished"], summary["failed"]) == (4, 4, 0)
+    assert summary["aggregate"]["n_seeds"] == 2
+    cells = summary["aggregate"]["table1"]["mae"]["x_cm"]
+    assert cells["ci_low"] <= cells["mean"] <= cells["ci_high"] and len(cells["values"]) == 2
+    assert all(r["node"] and r["seconds"] > 0 for r in summary["per_task"])
+    listening = summary["cluster"]["listening"]
+    assert listening and all(a.startswith(LOOPBACK) for a in listening), listening
+    rerun = in_namespace(*argv)
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    again = json.loads((out / "summary.json").read_text())
+    assert (again["skipped"], again["finished"]) == (4, 0)
+    assert again["aggregate"] == summary["aggregate"]
+
+
+CLUSTER = r'''
+import json, os, signal, subprocess, sys, time
+from pathlib import Path
+import psutil, ray
+
+tmp, spec = Path(sys.argv[1]), sys.argv[2]
+ray_bin = str(Path(sys.executable).parent / "ray")
+port = 6390
+common = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--disable-usage-stats"]
+subprocess.run([ray_bin, "start", "--head", f"--port={port}", "--include-dashboard=false",
+                *common], check=True, capture_output=True)
+subprocess.run([ray_bin, "start", f"--address=127.0.0.1:{port}", '--resources={"second": 1}',
+                *common], check=True, capture_output=True)
+ray.init(address=f"127.0.0.1:{port}", log_to_driver=False)
+second = [n["NodeID"] for n in ray.nodes() if n["Alive"] and "second" in n["Resources"]][0]
+nodes = len([n for n in ray.nodes() if n["Alive"]])
+ray.shutdown()
+out = tmp / "out"
+sweep = subprocess.Popen([sys.executable, "-m", "mowerlib.cli", "sweep", spec, "--out", str(out),
+                          "--address", f"127.0.0.1:{port}", "--quiet"],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+killed = None
+deadline = time.monotonic() + 300
+while killed is None and time.monotonic() < deadline and sweep.poll() is None:
+    done = [json.loads(p.read_text()) for p in out.glob("points/*/*/record.json")]
+    if any(r["node"] == second for r in done):
+        for p in psutil.process_iter(["name", "cmdline"]):
+            line = " ".join(p.info["cmdline"] or [])
+            if "raylet" in (p.info["name"] or "") and "second" in line:
+                p.kill()
+                killed = p.pid
+    time.sleep(0.2)
+log, _ = sweep.communicate(timeout=600)
+(tmp / "result.json").write_text(json.dumps({"second": second, "nodes_up": nodes,
+    "killed": killed, "returncode": sweep.returncode, "log": log[-3000:],
+    "listening": sorted({f"{c.laddr.ip}:{c.laddr.port}" for c in psutil.net_connections("tcp")
+                         if c.status == psutil.CONN_LISTEN})}))
+'''
+
+
+def test_a_two_node_cluster_on_loopback_finishes_after_losing_a_node(tmp_path):
+    script = tmp_path / "cluster.py"
+    script.write_text(CLUSTER)
+    spec = evaluate_spec(tmp_path, list(range(8)), n=60)
+    run = in_namespace(sys.executable, script, tmp_path, spec)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["nodes_up"] == 2 and result["killed"], result
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert result["returncode"] == 0, result["log"]
+    assert (summary["tasks"], summary["finished"], summary["failed"]) == (8, 8, 0)
+    nodes = {r["node"] for r in summary["per_task"]}
+    assert result["second"] in nodes and len(nodes) == 2  # tasks ran on both nodes
+    records = list((tmp_path / "out" / "points").glob("*/evaluate/record.json"))
+    assert len(records) == 8  # nothing lost: every point's results are on disk
+    assert all(a.startswith(LOOPBACK) for a in result["listening"]), result["listening"]

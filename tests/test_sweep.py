@@ -6,6 +6,7 @@ ends with the test."""
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -145,3 +146,18 @@ def test_a_two_node_cluster_on_loopback_finishes_after_losing_a_node(tmp_path):
     records = list((tmp_path / "out" / "points").glob("*/evaluate/record.json"))
     assert len(records) == 8  # nothing lost: every point's results are on disk
     assert all(a.startswith(LOOPBACK) for a in result["listening"]), result["listening"]
+
+
+def test_the_shipped_specs_load_and_the_robustness_cases_are_the_factors(monkeypatch):
+    from mowerlib.robustness import FACTORS
+
+    monkeypatch.chdir(PROJECT_ROOT)
+    specs = {p.stem: load_spec(p) for p in (PROJECT_ROOT / "sweeps").glob("*.yaml")}
+    assert {"smoke", "multiseed", "robustness"} <= set(specs)
+    robust = specs["robustness"]
+    cases = {(c["factor"], c["level"]) for c in robust.grid["cases"]}
+    assert cases == {(f, lv) for f, spec in FACTORS.items() for lv in spec["levels"]}
+    assert len(robust.points()) == 2 * len(cases)  # × the two controllers
+    assert Path(robust.params["evaluate"]["agent"]) == AGENT  # resolved from the start folder
+    assert specs["multiseed"].stages == ("detector", "agent", "evaluate")
+    assert len(specs["multiseed"].points()) >= 5

@@ -1,0 +1,65 @@
+"""The robustness sweep on a local Ray against the same tasks one after another.
+
+    python benchmarks/sweep_speedup.py --json results/benchmarks/sweep_speedup.json
+
+Both runs start from empty results folders (nothing to skip) and run the same spec
+(sweeps/robustness.yaml by default) with the same `mowerlib` stages; the record has both
+wall clocks, the speed-up and the machine's load while it ran (a shared machine's other
+jobs take cores from both runs, not evenly).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from mowerlib.results import write_json_atomic
+from mowerlib.sweep import SweepSpec, load_spec, run_sweep
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--spec", default="sweeps/robustness.yaml")
+    parser.add_argument("--cases", type=int, default=None, help="only the first N cases")
+    parser.add_argument("--num-cpus", type=int, default=os.cpu_count())
+    parser.add_argument("--json", default="results/benchmarks/sweep_speedup.json")
+    args = parser.parse_args()
+    spec = load_spec(args.spec)
+    if args.cases is not None and "cases" in spec.grid:
+        spec = SweepSpec(spec.name, spec.stages, {**spec.grid,
+                                                  "cases": spec.grid["cases"][: args.cases]},
+                         spec.params, spec.resources, spec.max_retries, spec.aggregate)
+    runs = {}
+    for mode in ("sequential", "ray"):
+        with tempfile.TemporaryDirectory(prefix=f"sweep-{mode}-") as out:
+            load0 = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            summary = run_sweep(spec, out, num_cpus=args.num_cpus,
+                                sequential=mode == "sequential", progress=False)
+            runs[mode] = {"wall_clock_s": round(time.perf_counter() - t0, 1),
+                          "tasks": summary["tasks"], "finished": summary["finished"],
+                          "failed": summary["failed"],
+                          "load_average_1min": [round(load0, 2),
+                                                round(os.getloadavg()[0], 2)]}
+        print(f"{mode}: {runs[mode]}", flush=True)
+    speedup = runs["sequential"]["wall_clock_s"] / runs["ray"]["wall_clock_s"]
+    record = {
+        "what": "the same sweep sequentially and on a local Ray",
+        "command": "python benchmarks/sweep_speedup.py " + " ".join(sys.argv[1:]),
+        "spec": args.spec, "points": len(spec.points()), "num_cpus": args.num_cpus,
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+        "runs": runs, "speedup": round(speedup, 2), "target": 1.7,
+    }  # fmt: skip
+    write_json_atomic(args.json, record)
+    print(f"speed-up {speedup:.2f}× on {args.num_cpus} CPUs; wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,96 @@
+"""The sweep's record: `summary.json` and the aggregates over the grid."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mowerlib.sweep.runner import _Task
+    from mowerlib.sweep.spec import SweepSpec
+
+__all__ = ["summarise", "AGGREGATES", "aggregate_table1", "aggregate_robustness"]
+
+
+def summarise(spec: SweepSpec, tasks: list[_Task], seconds: float, cluster: dict) -> dict:
+    rows = []
+    for t in tasks:
+        rec = t.record or {}
+        rows.append({"point": t.point, "point_id": t.point_id, "stage": t.stage,
+                     "status": t.status, "node": rec.get("node"), "host": rec.get("host"),
+                     "seconds": rec.get("seconds"), "dir": str(t.final),
+                     **({"error": t.error} if t.error else {})})  # fmt: skip
+    count = lambda s: sum(t.status == s for t in tasks)  # noqa: E731
+    summary = {
+        "name": spec.name, "tasks": len(tasks), "finished": count("finished"),
+        "skipped": count("skipped"), "failed": count("failed"), "not_run": count("not_run"),
+        "wall_clock_s": round(seconds, 2), "cluster": cluster,
+        "nodes": sorted({r["node"] for r in rows if r["node"]}), "per_task": rows,
+    }  # fmt: skip
+    if spec.aggregate is not None:
+        done = [t for t in tasks if t.status in ("finished", "skipped")]
+        summary["aggregate"] = AGGREGATES[spec.aggregate](spec, done)
+    return summary
+
+
+def _evaluations(tasks: list[_Task]) -> list[tuple[dict, dict]]:
+    return [(t.point, t.record["figures"]) for t in tasks if t.stage == "evaluate"]
+
+
+def aggregate_table1(spec: SweepSpec, tasks: list[_Task]) -> dict:
+    """Table I over the grid's runs (seeds): per cell the mean and a 95 % bootstrap interval
+    (scipy.stats.bootstrap, BCa, 9999 resamples, fixed seed); the pooled success rate with
+    a Wilson interval; how many runs are at or below the paper in every cell."""
+    import numpy as np
+    from scipy import stats
+
+    from mowerlib.report import PAPER_TABLE1
+
+    runs = _evaluations(tasks)
+    if not runs:
+        return {"n_seeds": 0}
+    table: dict[str, dict[str, dict]] = {}
+    for row, cols in PAPER_TABLE1.items():
+        table[row] = {}
+        for col, paper in cols.items():
+            values = np.array([fig["table1"][row][col] for _, fig in runs], dtype=float)
+            cell = {"mean": float(values.mean()), "values": values.tolist(), "paper": paper}
+            if len(values) >= 2 and np.ptp(values) > 0:
+                ci = stats.bootstrap((values,), np.mean, confidence_level=0.95,
+                                     n_resamples=9999, method="BCa",
+                                     random_state=np.random.default_rng(0)).confidence_interval
+                cell["ci_low"], cell["ci_high"] = float(ci.low), float(ci.high)
+            else:  # one run, or all equal: no spread to resample
+                cell["ci_low"] = cell["ci_high"] = float(values.mean())
+            table[row][col] = cell
+    k = int(sum(fig["n_success"] for _, fig in runs))
+    n = int(sum(fig["n_trials"] for _, fig in runs))
+    wilson = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    below = [all(fig["table1"][r][c] <= PAPER_TABLE1[r][c] for r in PAPER_TABLE1
+                 for c in PAPER_TABLE1[r]) for _, fig in runs]  # fmt: skip
+    return {
+        "n_seeds": len(runs),
+        "seeds": [p.get("seed") for p, _ in runs],
+        "table1": table,
+        "success": {"k": k, "n": n, "rate": k / n, "ci_low": float(wilson.low),
+                    "ci_high": float(wilson.high),
+                    "per_seed": [fig["success_rate"] for _, fig in runs]},  # fmt: skip
+        "seeds_at_or_below_paper_in_every_cell": int(sum(below)),
+    }
+
+
+def aggregate_robustness(spec: SweepSpec, tasks: list[_Task]) -> dict:
+    """Per factor, controller and level: the success rate and Table I (as the in-process
+    robustness sweep reports them)."""
+    out: dict[str, Any] = {}
+    for point, fig in sorted(_evaluations(tasks), key=lambda r: (str(r[0].get("factor")),
+                                                                 float(r[0].get("level", 0)))):
+        factor = out.setdefault(str(point.get("factor")), {})
+        ctl = factor.setdefault(str(point.get("controller", "ddqn")), [])
+        ctl.append({"level": point.get("level"), "success_rate": fig["success_rate"],
+                    "table1": fig["table1"]})  # fmt: skip
+    return out
+
+
+AGGREGATES: dict[str, Callable] = {"table1": aggregate_table1,
+                                   "robustness": aggregate_robustness}  # fmt: skip

@@ -11,13 +11,11 @@ jobs take cores from both runs, not evenly).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from mowerlib.results import write_json_atomic
 from mowerlib.sweep import SweepSpec, load_spec, run_sweep

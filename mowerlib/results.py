@@ -61,3 +61,20 @@ def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
     """Write `data` as indented JSON via a temporary file and an atomic rename."""
     text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
     return write_atomic(path, lambda tmp: tmp.write_text(text))
+
+
+def read_torch_file(path: str | os.PathLike, what: str, error: type[Exception]) -> Any:
+    """`torch.load` of a file of ours (on the CPU, tensors and plain data only), with errors
+    that name the file and what it should be: FileNotFoundError for a missing file, `error`
+    for one torch cannot read."""
+    import torch
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{what} {path} does not exist")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a damaged file
+        first_line = str(exc).splitlines()[0] if str(exc) else ""
+        reason = f"{type(exc).__name__}: {first_line}"
+        raise error(f"{path} is not a readable {what} ({reason})") from exc

@@ -27,7 +27,7 @@ import torch
 from mowerlib.agent.network import QNetwork
 from mowerlib.core.reward import CurriculumPhase, RewardConfig
 from mowerlib.geometry import GeometryConfig
-from mowerlib.results import write_atomic
+from mowerlib.results import read_torch_file, write_atomic
 from mowerlib.sim import DockingConfig
 
 __all__ = ["Policy", "CheckpointError", "docking_config_from_dict", "FORMAT", "FORMAT_VERSION"]
@@ -195,15 +195,7 @@ class Policy:
         """Read a checkpoint; given the env's `docking_config` (its action table) and/or
         `obs_size`, check that they match. Errors are `CheckpointError` (a ValueError)."""
         path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"agent checkpoint {path} does not exist")
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises several types for a damaged file
-            raise CheckpointError(
-                f"{path} is not a readable mowerlib agent checkpoint "
-                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
-            ) from exc
+        data = read_torch_file(path, "mowerlib agent checkpoint", CheckpointError)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             found = data.get("format") if isinstance(data, dict) else type(data).__name__
             raise CheckpointError(

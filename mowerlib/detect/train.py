@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from tqdm.auto import tqdm
 
 from mowerlib.detect.labels import LabelledSplit, load_split
 from mowerlib.detect.model import DetectorConfig, MarkerNet, decode_grid
+from mowerlib.results import read_torch_file, write_atomic
 
 __all__ = [
     "DetectorTrainConfig",
@@ -210,14 +210,7 @@ def save_detector(path: str | Path, model: MarkerNet, extra: dict[str, Any] | No
         "state_dict": model.state_dict(),
         **(extra or {}),
     }
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return write_atomic(path, lambda tmp: torch.save(payload, tmp))
 
 
 def _config_from_dict(data: dict) -> DetectorConfig:
@@ -240,12 +233,7 @@ def load_detector(
     """Load a checkpoint → (model in eval mode, the whole payload). Clear errors for a missing,
     corrupt, foreign or mismatched file; `expect_size` (W, H) checks the input size."""
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"detector checkpoint {path} not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for a damaged file
-        raise CheckpointError(f"{path} is not a readable detector checkpoint ({exc})") from None
+    payload = read_torch_file(path, "detector checkpoint", CheckpointError)
     if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(
             f"{path} is not a mowerlib detector checkpoint (format "

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.sim.palette import BODY_COLOURS, DISTRACTOR_COLOURS, random_colour
 
 __all__ = ["FieldRenderer", "FieldStyleConfig", "RenderedFrame", "make_ground_texture"]
 
@@ -195,13 +196,7 @@ class FieldRenderer:
     def _distractors(self, image: np.ndarray, rng: np.random.Generator) -> None:
         lo, hi = self.style.n_distractors
         for _ in range(int(rng.integers(lo, hi + 1))):
-            kind = rng.choice(["red", "red", "dark", "dark", "yellow", "white"])
-            color = {
-                "red": rng.uniform([150, 0, 0], [255, 60, 60]),
-                "dark": rng.uniform([0, 0, 0], [50, 50, 50]),
-                "yellow": rng.uniform([200, 170, 0], [255, 230, 80]),
-                "white": rng.uniform([200, 200, 200], [255, 255, 255]),
-            }[kind]
+            kind, color = random_colour(rng, DISTRACTOR_COLOURS)
             center = (rng.uniform(0, self.width), rng.uniform(0, self.height))
             axes = (rng.uniform(1.5, 9), rng.uniform(1.0, 6))
             if rng.random() < 0.5:
@@ -225,14 +220,7 @@ class FieldRenderer:
         cfg = geometry.config
         rear, front = -cfg.mower_rear_overhang_m, cfg.mower_length_m - cfg.mower_rear_overhang_m
         half, top = cfg.mower_width_m / 2, cfg.mower_top_height_m
-        body = rng.choice(["green", "green", "yellow", "grey", "white", "red"])
-        base = {
-            "green": rng.uniform([20, 90, 20], [70, 160, 60]),
-            "yellow": rng.uniform([200, 170, 20], [250, 210, 70]),
-            "grey": rng.uniform([90, 90, 90], [170, 170, 170]),
-            "white": rng.uniform([200, 200, 200], [245, 245, 245]),
-            "red": rng.uniform([120, 30, 20], [170, 60, 40]),  # dull red: a hard distractor
-        }[body]
+        body, base = random_colour(rng, BODY_COLOURS)
         # soft shadow on the ground under and beside the body
         shadow_local = np.array(
             [

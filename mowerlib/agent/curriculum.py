@@ -49,7 +49,7 @@ from mowerlib.agent.trainer import (
     store_transitions,
 )
 from mowerlib.agent.validation import GreedyValidation
-from mowerlib.core import DockingConfig
+from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig
 
 __all__ = [
     "CurriculumConfig",
@@ -74,7 +74,7 @@ class CurriculumConfig:
 
     num_envs: int = 256
     """sub-envs of the vector env stepped in lockstep"""
-    max_episode_steps: int = 300
+    max_episode_steps: int = MAX_EPISODE_STEPS
     """time limit (a truncation, bootstrapped)"""
     start_x_m: tuple[float, float] | None = (-0.3, 0.3)
     """training start X ~ U(low, high); None: the docking config's (the paper's ±0.2 m)"""

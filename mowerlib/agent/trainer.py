@@ -22,7 +22,7 @@ from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.agent.validation import GreedyValidation, select_snapshot
-from mowerlib.core import OBSERVATION_SIZE, DockingConfig
+from mowerlib.core import OBSERVATION_SIZE, READING_SIZE, DockingConfig
 from mowerlib.geometry import Geometry
 
 __all__ = [
@@ -156,7 +156,7 @@ def store_transitions(
         agent_next,
         terminated,
         info["end_kind"],
-        next_reading=true_next[:, -4:],
+        next_reading=true_next[:, -READING_SIZE:],
     )
     return agent_next
 

@@ -70,10 +70,12 @@ def test_a_failing_point_is_reported_and_the_rest_go_on(tmp_path):
 
 
 def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
+    """The command as a user runs it: its default `--network loopback` puts the local Ray
+    in a namespace with only 127.0.0.1."""
     out = tmp_path / "smoke"
     argv = [sys.executable, "-m", "mowerlib.cli", "sweep", PROJECT_ROOT / "sweeps" / "smoke.yaml",
             "--out", out, "--num-cpus", 2, "--quiet"]  # fmt: skip
-    run = in_namespace(*argv)
+    run = subprocess.run(list(map(str, argv)), capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert (summary["tasks"], summary["finished"], summary["failed"]) == (4, 4, 0)
@@ -83,7 +85,7 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert all(r["node"] and r["seconds"] > 0 for r in summary["per_task"])
     listening = summary["cluster"]["listening"]
     assert listening and all(a.startswith(LOOPBACK) for a in listening), listening
-    rerun = in_namespace(*argv)
+    rerun = subprocess.run(list(map(str, argv)), capture_output=True, text=True, timeout=900)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     again = json.loads((out / "summary.json").read_text())
     assert (again["skipped"], again["finished"]) == (4, 0)

@@ -1,17 +1,29 @@
-"""`mowerlib sweep`: arguments, and a run inside a loopback-only namespace."""
+"""`mowerlib sweep`: arguments, and the local Ray kept on loopback.
+
+Ray (2.61) binds its gRPC servers to every interface whenever the machine's address is not
+a loopback one, whatever `--node-ip-address` says. So a local sweep runs by default inside
+a network namespace of its own that has only `lo` (`unshare --net`, with `--map-root-user`
+when not root): there every server Ray starts listens on 127.0.0.1 and nothing else, and a
+PID namespace (`--pid`) ends every process the sweep started when it ends. `--network host`
+runs on the host's network instead (Ray then listens as it does by default); joining a
+cluster with `--address` always does.
+"""
 
 from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 from mowerlib.sweep.runner import run_sweep
 from mowerlib.sweep.spec import load_spec
 
-__all__ = ["add_sweep_arguments", "main_sweep"]
+__all__ = ["add_sweep_arguments", "main_sweep", "NETWORKS"]
 
-NETNS_ENV = "MOWERLIB_SWEEP_NETNS"
+NETNS_ENV = "MOWERLIB_SWEEP_NETNS"  # set inside the namespace: do not enter it twice
+NETWORKS = ("loopback", "host")
 
 
 def add_sweep_arguments(parser) -> None:
@@ -23,34 +35,32 @@ def add_sweep_arguments(parser) -> None:
                         help="CPUs of the local Ray (default: this machine's)")
     parser.add_argument("--sequential", action="store_true",
                         help="no Ray: the same tasks one after another in this process")
-    parser.add_argument("--loopback-only", action="store_true",
-                        help="run in a network namespace of its own with only 127.0.0.1 "
-                             "(Ray's servers then listen on loopback alone; needs unshare)")
+    parser.add_argument("--network", choices=NETWORKS, default="loopback",
+                        help="loopback (default): a local Ray in a namespace with only "
+                             "127.0.0.1; host: the machine's network")
     parser.add_argument("--quiet", action="store_true")  # fmt: skip
 
 
-def _reexec_in_loopback_namespace(argv: list[str]) -> int:
-    """Run this sweep again inside `unshare --net --pid`: a network with only `lo` (every
-    server Ray starts can listen on 127.0.0.1 alone) and a process tree of its own (when the
-    sweep ends, every process it started ends with it)."""
-    import subprocess
-    import sys
-
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        raise ValueError("--loopback-only needs unshare (util-linux) and ip (iproute2)")
+def loopback_command(argv: list[str]) -> list[str]:
+    """`argv` (a command) inside new network and PID namespaces with `lo` up."""
+    missing = [tool for tool in ("unshare", "ip") if shutil.which(tool) is None]
+    if missing:
+        raise ValueError(f"--network loopback needs {' and '.join(missing)} (util-linux, "
+                         "iproute2); or use --network host")  # fmt: skip
     user = [] if os.geteuid() == 0 else ["--map-root-user"]
-    cmd = ["unshare", "--net", "--pid", "--fork", "--mount-proc", *user, "sh", "-c",
-           'ip link set lo up && exec "$@"', "sh", sys.executable, "-m", "mowerlib.cli",
-           "sweep", *argv]  # fmt: skip
-    return subprocess.run(cmd, env={**os.environ, NETNS_ENV: "1"}).returncode
+    return ["unshare", "--net", "--pid", "--fork", "--mount-proc", *user, "sh", "-c",
+            'ip link set lo up && exec "$@"', "sh", *argv]  # fmt: skip
 
 
 def main_sweep(args) -> int:
-    if args.loopback_only and os.environ.get(NETNS_ENV) != "1":
-        if args.address is not None:
-            raise ValueError("--loopback-only starts a local Ray; it cannot join --address")
-        argv = [a for a in _argv_of(args) if a != "--loopback-only"]
-        return _reexec_in_loopback_namespace(argv)
+    local_ray = args.address is None and not args.sequential
+    if local_ray and args.network == "loopback" and os.environ.get(NETNS_ENV) != "1":
+        cmd = loopback_command([sys.executable, "-m", "mowerlib.cli", "sweep", *_argv_of(args)])
+        run = subprocess.run(cmd, env={**os.environ, NETNS_ENV: "1"})
+        if run.returncode == 1 and not (Path(args.out) / "summary.json").exists():
+            print("mowerlib sweep: could not start in a loopback namespace (unshare refused?); "
+                  "--network host runs on the machine's network", file=sys.stderr)
+        return run.returncode
     spec = load_spec(args.spec)
     summary = run_sweep(spec, args.out, args.address, args.num_cpus, args.sequential,
                         progress=not args.quiet)  # fmt: skip
@@ -62,11 +72,9 @@ def main_sweep(args) -> int:
 
 
 def _argv_of(args) -> list[str]:
-    argv = [args.spec, "--out", args.out]
+    argv = [args.spec, "--out", args.out, "--network", args.network]
     if args.num_cpus is not None:
         argv += ["--num-cpus", str(args.num_cpus)]
-    if args.sequential:
-        argv.append("--sequential")
     if args.quiet:
         argv.append("--quiet")
     return argv

@@ -116,7 +116,8 @@ def _run_on_ray(spec: SweepSpec, tasks: list[_Task], address: str | None,
     own = not ray.is_initialized()
     if own:
         if address is None:  # a local Ray of our own, on loopback, stopped with the sweep
-            ray.init(num_cpus=num_cpus or os.cpu_count(), _node_ip_address="127.0.0.1",
+            ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),
+                     _node_ip_address="127.0.0.1",
                      include_dashboard=False, log_to_driver=False,
                      configure_logging=False)  # fmt: skip
         else:

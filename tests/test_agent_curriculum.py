@@ -159,11 +159,11 @@ def test_config_errors():
 
 
 def test_phase_changes_relabel_the_kept_buffer(monkeypatch):
-    from mowerlib.agent import curriculum
+    from mowerlib.agent.replay import ReplayBuffer
     from mowerlib.sim import PAPER_PHASES, curriculum_reward
 
     calls = []
-    original = curriculum.ReplayBuffer.relabel
+    original = ReplayBuffer.relabel
 
     def recording(self, phase, target_v, reward_config):
         before = len(self)
@@ -174,7 +174,7 @@ def test_phase_changes_relabel_the_kept_buffer(monkeypatch):
         np.testing.assert_allclose(self.reward[:before], expected, rtol=1e-6, atol=1e-4)
         calls.append((phase, before))
 
-    monkeypatch.setattr(curriculum.ReplayBuffer, "relabel", recording)
+    monkeypatch.setattr(ReplayBuffer, "relabel", recording)
     train_curriculum(tiny(phase_max_env_steps=(800,) * 4), progress=False)
     assert [c[0] for c in calls] == list(PAPER_PHASES[1:])
     assert [c[1] for c in calls] == [800, 1600, 2400]  # the buffer is kept, not emptied

@@ -166,7 +166,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             transport=args.transport, broker=args.broker,
         )  # fmt: skip
     label = args.label or ""
-    if args.controller == "ddqn":
+    if args.behaviour == "dock":
+        control = ControlConfig(assumed_latency_steps=reality.latency_steps)
+        summary = _evaluate_behaviour(args, setup or LoopSetup(reality=reality, control=control))
+    elif args.controller == "ddqn":
         if args.agent is None:
             raise ValueError("--agent is required for --controller ddqn")
         summary = evaluate_agent(args.agent, args.protocol, args.out, seed=args.seed, setup=setup,
@@ -184,11 +187,37 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                                   extra={"controller": "p-controller"})  # fmt: skip
     t = summary["table1"]
     print(f"{summary['n_trials']} trials, success {summary['success_rate']:.1%}")
+    if args.behaviour == "dock":
+        print(f"  charging {summary['charging_rate']:.1%} (first approach "
+              f"{summary['charging_rate_first']:.1%}), retries {summary['retries_mean']:.2f} "
+              f"per trial, time to charge {summary['time_to_charge_s'] or float('nan'):.1f} s")
     for row in ("max_abs", "mae", "rmse"):
         print(f"  {row:8s} X {t[row]['x_cm']:.3f} cm  Y {t[row]['y_cm']:.3f} cm  "
               f"θ {t[row]['theta_deg']:.3f}°")  # fmt: skip
     print(f"wrote trials.csv, table1.csv, table1.md, table1.tex, summary.json to {args.out}")
     return 0
+
+
+def _evaluate_behaviour(args: argparse.Namespace, setup) -> dict:
+    """`evaluate --behaviour dock`: the docking behaviour around the loop (in process)."""
+    from mowerlib.evaluate.docking import evaluate_docking
+
+    if args.controller == "ddqn":
+        if args.agent is None:
+            raise ValueError("--agent is required for --controller ddqn")
+        from mowerlib.agent.checkpoint import Policy
+
+        policy = Policy.load(args.agent)
+        docking = policy.docking_config
+    else:
+        from mowerlib.baselines import PController
+        from mowerlib.core import DockingConfig
+
+        docking = DockingConfig()
+        policy = PController(docking.action_array)
+    return evaluate_docking(policy, args.protocol, args.out, seed=args.seed, docking=docking,
+                            setup=setup, n_trials=args.n,
+                            extra={"controller": args.controller})  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -285,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="closed loop even with perfect readings, ideal reality")  # fmt: skip
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--label", default=None, help="name for Fig. 6 and the tables")
+    ev.add_argument("--behaviour", choices=["approach", "dock"], default="approach",
+                    help="approach: the loop once (Table I); dock: the docking behaviour "
+                         "(charging check, retries) with its charging rate")  # fmt: skip
     ev.add_argument("--out", required=True)
     ev.set_defaults(func=_cmd_evaluate)
 

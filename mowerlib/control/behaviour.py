@@ -1,0 +1,270 @@
+"""Docking as a behaviour a real mower can rely on: states, a charging check, retries from a
+staging pose, undocking, and a result with an error code.
+
+After ROS 2 Nav2's docking server (`opennav_docking`, the `DockRobot` action):
+
+```
+waiting ──markers seen──▶ approach ──at the line──▶ verify ──contact──▶ charging: NONE
+   │ timeout                 │ lost / step limit       │ no contact
+   ▼                         ▼                         ▼
+FAILED_TO_DETECT       FAILED_TO_CONTROL         retry: reverse straight back to the staging
+                                                 pose on the pose estimate, approach again
+                                                 (≤ max_retries), else FAILED_TO_CHARGE
+undock: reverse from the station to the staging pose
+```
+
+The approach is the control loop (`ControlLoop`, unchanged); the behaviour only adds what
+happens around it. Whether charging started is the plant's to say (`charging(plant)`): in
+the simulator the `ChargingContact` model at the station, on a mower its charger's report
+(the MQTT state's `charging`). Feedback (state, retries, elapsed time) goes to `on_feedback`
+at every change of state and every period.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mowerlib.control.loop import ControlLoop, LoopOutcome, Plant, Sensor
+from mowerlib.core import CONTROL_PERIOD_S
+
+__all__ = ["ERROR_CODES", "STATES", "ChargingContact", "BehaviourConfig", "Feedback",
+           "DockingResult", "DockingBehaviour"]  # fmt: skip
+
+ERROR_CODES = {
+    "none": "docked, and the charging contact closed",
+    "failed_to_detect": "the markers were not seen within the detection timeout",
+    "failed_to_control": "the approach ended short of the line (markers lost, or the step "
+                         "limit)",
+    "failed_to_charge": "the line was reached, but the contact did not close after the last "
+                        "retry",
+    "failed_to_stage": "reversing to the staging pose lost the markers or took too long",
+    "aborted": "stopped from outside (the other side went away, or a stop was asked)",
+}  # fmt: skip
+"""Result error code → what it means (Nav2's DockRobot codes, in our words)."""
+
+STATES = ("waiting", "approach", "verify", "charging", "retry", "undock", "done")
+
+
+@dataclass(frozen=True)
+class ChargingContact:
+    """The station's contacts, in the simulator: closed while the rear axle is within
+    `x_tolerance_m` of the station's axis, the heading within `theta_tolerance_deg`, and Y
+    within [line − `y_short_m`, line + `y_over_m`] (the front rods reach sprung pads a little
+    before the line and stay on them a little past it). The defaults, |X| ≤ 2 cm and
+    |θ| ≤ 3°, are what two rods 10 cm apart on pads 6 cm wide tolerate."""
+
+    x_tolerance_m: float = 0.02
+    theta_tolerance_deg: float = 3.0
+    y_short_m: float = 0.02
+    y_over_m: float = 0.05
+    line_y_m: float = 1.0
+
+    def closed(self, pose) -> bool:
+        x, y, theta = (float(p) for p in pose)
+        return (abs(x) <= self.x_tolerance_m
+                and abs(math.degrees(theta)) <= self.theta_tolerance_deg
+                and self.line_y_m - self.y_short_m <= y <= self.line_y_m + self.y_over_m)
+
+
+@dataclass(frozen=True)
+class BehaviourConfig:
+    """The behaviour's limits; the approach's own are the loop's `ControlConfig`."""
+
+    detect_timeout_s: float = 5.0  # waiting for the markers before FAILED_TO_DETECT
+    max_retries: int = 2  # approaches after the first
+    staging_y_m: float = 0.4  # the staging pose (0, Y, 0): 0.6 m short of the line
+    reverse_speed_m_s: float = 0.1  # within the mower's reverse limit (0.1 m/s)
+    max_reverse_s: float = 20.0
+    charge_wait_s: float = 1.0  # how long the contact may take to report
+    dt_s: float = CONTROL_PERIOD_S
+
+    def __post_init__(self) -> None:
+        if self.max_retries < 0:
+            raise ValueError(f"max_retries must be ≥ 0, got {self.max_retries}")
+        if not 0 < self.reverse_speed_m_s <= 0.1:
+            raise ValueError(f"reverse_speed_m_s must be in (0, 0.1] (the mower's reverse "
+                             f"limit), got {self.reverse_speed_m_s}")  # fmt: skip
+
+    def periods(self, seconds: float) -> int:
+        return max(1, int(round(seconds / self.dt_s)))
+
+
+@dataclass(frozen=True)
+class Feedback:
+    state: str
+    retries: int
+    elapsed_s: float
+    observed_pose: tuple[float, float, float] | None
+
+
+@dataclass
+class DockingResult:
+    success: bool
+    error_code: str  # a key of ERROR_CODES
+    retries: int
+    elapsed_s: float  # periods × dt, waiting included
+    final_pose: tuple[float, float, float]
+    detail: str = ""
+    approaches: list[LoopOutcome] = field(default_factory=list)
+    trajectory: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        assert self.error_code in ERROR_CODES, self.error_code
+
+
+class _Aborted(Exception):
+    pass
+
+
+class DockingBehaviour:
+    """Runs `dock` or `undock` on a plant seen by a sensor. `charging(plant)` says whether
+    the contact closed; `should_abort()` is asked every period (the other side gone)."""
+
+    def __init__(self, loop: ControlLoop, config: BehaviourConfig | None = None,
+                 charging: Callable[[Plant], bool] | None = None,
+                 on_feedback: Callable[[Feedback], None] | None = None,
+                 should_abort: Callable[[], bool] | None = None) -> None:  # fmt: skip
+        self.loop = loop
+        self.config = config or BehaviourConfig()
+        contact = ChargingContact(line_y_m=loop.config.stop_y_m)
+        self.charging = charging or (lambda plant: contact.closed(plant.pose))
+        self.on_feedback = on_feedback
+        self.should_abort = should_abort or (lambda: False)
+
+    # ------------------------------------------------------------------ dock
+    def dock(self, plant: Plant, sensor: Sensor) -> DockingResult:
+        self._periods, self._retries, self._state = 0, 0, ""
+        approaches: list[LoopOutcome] = []
+        try:
+            while True:
+                outcome, seen = self._approach(plant, sensor)
+                approaches.append(outcome)
+                if not seen:
+                    return self._result(plant, "failed_to_detect", approaches,
+                                        f"no markers in {self.config.detect_timeout_s} s")
+                if outcome.reason != "observed_y":
+                    return self._result(plant, "failed_to_control", approaches, outcome.reason)
+                if self._verify(plant):
+                    self._set("charging")
+                    return self._result(plant, "none", approaches)
+                if self._retries >= self.config.max_retries:
+                    return self._result(plant, "failed_to_charge", approaches,
+                                        f"no contact after {self._retries} retries")  # fmt: skip
+                self._retries += 1
+                self._set("retry")
+                if not self._reverse_to_staging(plant, sensor):
+                    return self._result(plant, "failed_to_stage", approaches)
+        except _Aborted:
+            plant.stop()
+            return self._result(plant, "aborted", approaches, "stopped from outside")
+
+    def undock(self, plant: Plant, sensor: Sensor) -> DockingResult:
+        """Reverse from the station to the staging pose."""
+        self._periods, self._retries, self._state = 0, 0, ""
+        try:
+            self._set("undock")
+            ok = self._reverse_to_staging(plant, sensor)
+        except _Aborted:
+            plant.stop()
+            return self._result(plant, "aborted", [], "stopped from outside")
+        return self._result(plant, "none" if ok else "failed_to_stage", [])
+
+    # ------------------------------------------------------------------ parts
+    def _approach(self, plant: Plant, sensor: Sensor) -> tuple[LoopOutcome, bool]:
+        """The control loop until it stops the mower; whether the markers were ever seen."""
+        loop = self.loop
+        loop.reset()
+        seen, waited = False, 0
+        self._set("waiting")
+        limit = self.config.periods(self.config.detect_timeout_s)
+        while True:
+            decision = loop.step(**sensor.observe(plant.pose))
+            never_seen = not seen and decision.reason in ("waiting_for_markers", "markers_lost")
+            if never_seen:
+                waited += 1
+                if decision.stop and waited < limit:  # the loop gives up sooner: wait on
+                    loop.reset()
+                    plant.apply(0.0, 0.0)
+                    self._tick(None)
+                    continue
+            elif not seen and not decision.stop:
+                seen = True
+                self._set("approach")
+            timed_out = never_seen and waited >= limit
+            if decision.stop or timed_out:
+                plant.stop()
+                seen = seen or (decision.stop and decision.reason == "observed_y")
+                reason = "markers_lost" if timed_out else decision.reason
+                return LoopOutcome(plant.pose, loop.steps, reason, loop.missed_total,
+                                   list(plant.trajectory)), seen  # fmt: skip
+            plant.apply(decision.v, decision.omega)
+            self._tick(decision.observed_pose)
+
+    def _verify(self, plant: Plant) -> bool:
+        self._set("verify")
+        for _ in range(self.config.periods(self.config.charge_wait_s)):
+            if self.charging(plant):
+                return True
+            self._tick(None)
+        return bool(self.charging(plant))
+
+    def _reverse_to_staging(self, plant: Plant, sensor: Sensor) -> bool:
+        """Straight back (ω = 0) until the pose estimate reaches the staging Y."""
+        loop, cfg = self.loop, self.config
+        missed = 0
+        for _ in range(cfg.periods(cfg.max_reverse_s)):
+            pose = self._estimate(sensor.observe(plant.pose))
+            if pose is None:
+                missed += 1
+                if missed > loop.config.max_missed_in_row:
+                    plant.stop()
+                    return False
+            else:
+                missed = 0
+                if pose[1] <= cfg.staging_y_m:
+                    plant.stop()
+                    return True
+            plant.apply(-cfg.reverse_speed_m_s, 0.0)
+            self._tick(pose)
+        plant.stop()
+        return False
+
+    def _estimate(self, observed: dict) -> np.ndarray | None:
+        if "frame" in observed:
+            if self.loop.reader is None:
+                raise ValueError("frames need the loop's reader (a detector)")
+            readings = self.loop.reader(observed["frame"])
+        else:
+            readings = observed["readings"]
+        readings = np.asarray(readings, dtype=float).reshape(-1)
+        if not np.isfinite(readings).all():
+            return None
+        return self.loop.geometry.estimate_pose(readings)[0]
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _set(self, state: str) -> None:
+        self._state = state
+        self._feedback(None)
+
+    def _tick(self, pose) -> None:
+        self._periods += 1
+        self._feedback(pose)
+        if self.should_abort():
+            raise _Aborted
+
+    def _feedback(self, pose) -> None:
+        if self.on_feedback is not None:
+            est = None if pose is None or not np.isfinite(pose).all() else tuple(map(float, pose))
+            self.on_feedback(Feedback(self._state, self._retries,
+                                      self._periods * self.config.dt_s, est))  # fmt: skip
+
+    def _result(self, plant: Plant, code: str, approaches: list[LoopOutcome],
+                detail: str = "") -> DockingResult:  # fmt: skip
+        self._set("done")
+        return DockingResult(code == "none", code, self._retries,
+                             self._periods * self.config.dt_s, tuple(plant.pose), detail,
+                             approaches, list(plant.trajectory))  # fmt: skip

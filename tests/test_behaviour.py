@@ -1,0 +1,135 @@
+"""The docking behaviour: contact, retries from the staging pose, detection timeout,
+undocking, abort — with the trained agent, the reality model and the simulated mower."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mowerlib.agent import Policy
+from mowerlib.control import ControlConfig, ControlLoop
+from mowerlib.control.behaviour import BehaviourConfig, ChargingContact, DockingBehaviour
+from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.reality import REALITY_PRESETS, SimulatedMower
+from mowerlib.results import PROJECT_ROOT
+from mowerlib.sim.sensors import TruthReader
+
+AGENT = PROJECT_ROOT / "results" / "agent.pt"
+REALITY = REALITY_PRESETS["default"]
+
+
+@pytest.fixture(scope="module")
+def policy():
+    return Policy.load(AGENT)
+
+
+def setting(policy, start=(0.1, -0.1, math.radians(20)), seed=3, camera=None, **config):
+    loop = ControlLoop(policy, policy.action_table, Geometry(GeometryConfig()), None,
+                       ControlConfig())  # fmt: skip
+    mower = SimulatedMower(start, REALITY, 0.2, np.random.default_rng(seed))
+    sensor = TruthReader(camera or GeometryConfig(), REALITY, seed=seed)
+    return loop, mower, sensor
+
+
+def test_the_contact_closes_only_on_the_pads():
+    c = ChargingContact()
+    assert c.closed((0.0, 1.0, 0.0)) and c.closed((0.019, 0.985, math.radians(2.9)))
+    assert not c.closed((0.021, 1.0, 0.0)) and not c.closed((0.0, 1.0, math.radians(3.1)))
+    assert not c.closed((0.0, 0.97, 0.0)) and not c.closed((0.0, 1.06, 0.0))
+
+
+def test_a_docking_that_charges_first_time(policy):
+    loop, mower, sensor = setting(policy)
+    feedback = []
+    r = DockingBehaviour(loop, on_feedback=feedback.append).dock(mower, sensor)
+    assert r.success and r.error_code == "none" and r.retries == 0
+    assert ChargingContact().closed(r.final_pose)
+    states = [f.state for f in feedback]
+    assert states[0] == "waiting" and "approach" in states and states[-2:] == ["charging",
+                                                                                "done"]
+    assert r.elapsed_s == pytest.approx(feedback[-1].elapsed_s) and 2 < r.elapsed_s < 60
+
+
+def test_a_missed_contact_is_retried_from_the_staging_pose(policy):
+    """The pads answer only on the second arrival (as dirty pads might): the behaviour
+    reverses to the staging pose, approaches again and charges."""
+    loop, mower, sensor = setting(policy)
+    arrivals = []
+
+    def charging(plant):
+        if not arrivals or arrivals[-1] != len(plant.trajectory):
+            arrivals.append(len(plant.trajectory))
+        return len(set(arrivals)) >= 2 and ChargingContact().closed(plant.pose)
+
+    feedback = []
+    r = DockingBehaviour(loop, charging=charging, on_feedback=feedback.append).dock(mower,
+                                                                                   sensor)
+    assert r.success and r.retries == 1 and len(r.approaches) == 2
+    ys = [p[1] for p in r.trajectory]
+    first_stop = ys.index(max(ys[: len(r.approaches[0].trajectory)]))
+    # after the first arrival it went back to the staging pose (0.4 m) before coming again
+    assert min(ys[first_stop:]) == pytest.approx(0.4, abs=0.05)
+    assert "retry" in [f.state for f in feedback]
+
+
+def test_a_camera_that_puts_it_off_the_pads_ends_failed_to_charge(policy):
+    """A camera installed 4 cm to the side: every approach ends 4 cm off the axis, off the
+    pads; after the retries the result says so."""
+    shifted = GeometryConfig(camera_x_m=0.04)
+    loop, mower, sensor = setting(policy, camera=shifted)
+    r = DockingBehaviour(loop, BehaviourConfig(max_retries=1)).dock(mower, sensor)
+    assert not r.success and r.error_code == "failed_to_charge" and r.retries == 1
+    assert abs(r.final_pose[0]) > 0.02
+
+
+class Blind:
+    """A camera that sees no marker (a cover over the lens)."""
+
+    def observe(self, pose):
+        return {"readings": np.full(4, np.nan)}
+
+
+def test_no_markers_ends_failed_to_detect_after_the_timeout(policy):
+    loop, mower, _ = setting(policy)
+    r = DockingBehaviour(loop, BehaviourConfig(detect_timeout_s=3.0)).dock(mower, Blind())
+    assert r.error_code == "failed_to_detect" and "3.0 s" in r.detail
+    assert r.elapsed_s == pytest.approx(3.0, abs=0.21)
+    assert mower.pose == mower.trajectory[0]  # it never moved
+
+
+def test_undock_reverses_to_the_staging_pose(policy):
+    loop, mower, sensor = setting(policy)
+    behaviour = DockingBehaviour(loop)
+    assert behaviour.dock(mower, sensor).success
+    r = behaviour.undock(mower, sensor)
+    assert r.success and r.error_code == "none"
+    assert math.dist(r.final_pose[:2], (0.0, 0.4)) < 0.05
+
+
+def test_an_abort_stops_the_mower(policy):
+    loop, mower, sensor = setting(policy)
+    ticks = []
+    r = DockingBehaviour(loop, should_abort=lambda: len(ticks) > 5,
+                         on_feedback=ticks.append).dock(mower, sensor)  # fmt: skip
+    assert r.error_code == "aborted" and not r.success
+    pose = mower.pose
+    mower.stop()
+    assert mower.pose == pose  # at rest: nothing was in flight
+
+
+def test_evaluate_behaviour_dock_reports_charging(tmp_path):
+    out = tmp_path / "dock"
+    run = subprocess.run([sys.executable, "-m", "mowerlib.cli", "evaluate", "--agent",
+                          str(AGENT), "--behaviour", "dock", "--protocol", "random-wide",
+                          "--n", "8", "--reality", "default", "--out", str(out)],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runner"] == "behaviour:dock" and summary["n_trials"] == 8
+    assert summary["charging_rate"] == 1.0 and summary["retries_mean"] == 0.0
+    assert 2.0 < summary["time_to_charge_s"] < 60.0
+    rows = (out / "docking.csv").read_text().splitlines()
+    assert rows[0] == "trial,charged,error_code,retries,elapsed_s" and len(rows) == 9

@@ -29,8 +29,9 @@ def one_run(extra: list[str]) -> dict:
     tail = run.stdout.strip().splitlines()[-1] if run.stdout.strip() else ""
     counts = {k: int(n) for n, k in re.findall(r"(\d+) (passed|failed|error)", tail)}
     failures = re.findall(r"^FAILED (.+)$", run.stdout, flags=re.M)  # id - first error line
+    errors = re.findall(r"^E   .+$", run.stdout, flags=re.M)[:12]  # what the failures said
     return {"exit_code": run.returncode, "counts": counts, "failures": failures,
-            "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+            "errors": errors, "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
 
 
 def main() -> int:

@@ -26,7 +26,10 @@ def policy():
     return Policy.load(AGENT)
 
 
-def setting(policy, start=(0.1, -0.1, math.radians(20)), seed=3, camera=None, **config):
+START = (0.1, -0.1, math.radians(20))
+
+
+def setting(policy, start=START, seed=3, camera=None):
     loop = ControlLoop(policy, policy.action_table, Geometry(GeometryConfig()), None,
                        ControlConfig())  # fmt: skip
     mower = SimulatedMower(start, REALITY, 0.2, np.random.default_rng(seed))

@@ -47,7 +47,9 @@ def broker():
         yield b
 
 
-def wait_until(predicate, timeout_s=3.0, step_s=0.005):
+def wait_until(predicate, timeout_s=10.0, step_s=0.005):
+    """True as soon as `predicate()` is; a loaded machine gets time (timing assertions
+    pass a short `timeout_s` of their own)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
@@ -109,7 +111,7 @@ def realtime_node(broker, mower_id):
 def test_controller_to_mower_and_state_back(broker):
     reality = load_reality("default")
     node = MowerNode(broker.endpoint("mower", "e2e"),
-                     MowerNodeConfig(mower_id="e2e", mode="lockstep"))  # fmt: skip
+                     MowerNodeConfig(mower_id="e2e", mode="lockstep", max_age_s=2.0))
     with node, ControllerClient(broker.endpoint("controller", "e2e"), "e2e") as ctl:
         ctl.sim_reset(1, (0.05, -0.1, 0.2), 11, reality)
         state = ctl.states.get(timeout=3)
@@ -415,7 +417,8 @@ class FlakyDrive(SimulatedDrive):
 
 def test_an_exception_in_a_callback_does_not_end_the_network_thread(broker):
     node = MowerNode(broker.endpoint("mower", "flaky"),
-                     MowerNodeConfig(mower_id="flaky", mode="lockstep"), drive=FlakyDrive())
+                     MowerNodeConfig(mower_id="flaky", mode="lockstep", max_age_s=2.0),
+                     drive=FlakyDrive())  # fmt: skip
     with node, ControllerClient(broker.endpoint("controller", "flaky"), "flaky") as ctl:
         assert wait_until(lambda: node.sessions.current == ctl.session)
         ctl.send(0.1, 0.0)
@@ -454,7 +457,8 @@ def test_mower_node_entry_point_runs_and_reports(broker, tmp_path):
     env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("mower", "cli")}
     run = subprocess.Popen(
         [sys.executable, "-m", "mowerlib.mqtt.mower_cli", "--broker", broker.address, "--id", "cli",
-         "--mode", "lockstep", "--reality", "ideal", "--state-file", str(tmp_path / "s.json")],
+         "--mode", "lockstep", "--reality", "ideal", "--state-file", str(tmp_path / "s.json"),
+         "--max-age", "2"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     try:

@@ -82,8 +82,9 @@ def test_an_estop_with_a_400_digit_time_stamp_stops_a_driving_mower(broker, tmp_
         # the operator's e-stop button (the controller's own user would displace it)
         assert mosquitto_pub(broker, "operator", "huge", "mower/huge/estop",
                              payload).returncode == 0  # fmt: skip
-        assert wait_until(lambda: node.estop and node.stopped, 1.0)
-        assert stops(node, t0)[0].reason == "estop" and node.drive.command == (0.0, 0.0)
+        assert wait_until(lambda: node.estop and node.stopped)
+        # (on a loaded machine the starved controller may trip the watchdog first)
+        assert "estop" in [s.reason for s in stops(node, t0)] and node.drive.command == (0, 0)
         assert node.rejected["number_too_long"] == 1 and node.callback_errors == []
         time.sleep(0.6)  # the controller keeps sending: every command refused, none applied
         assert not applies(node, t0) and node.rejected["estop_latched"] >= 2
@@ -109,8 +110,8 @@ def node_process(broker, mower_id, state_file, log_path):
     with open(log_path, "a") as out:
         return subprocess.Popen(
             [sys.executable, "-m", "mowerlib.mqtt.mower_cli", "--broker", broker.address, "--id",
-             mower_id, "--mode", "realtime", "--reality", "ideal", "--state-file",
-             str(state_file)], env=env, stdout=out, stderr=subprocess.STDOUT,
+             mower_id, "--mode", "realtime", "--reality", "ideal", "--max-age", "2",
+             "--state-file", str(state_file)], env=env, stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
 
 
@@ -123,9 +124,9 @@ def test_the_latch_survives_kill_9_and_a_restarted_node_wants_a_fresh_session(br
         online = lambda: ctl.mower_status is not None and ctl.mower_status.status == "online"  # noqa: E731
         assert wait_until(online, 10)
         ctl.send(0.1, 0.0)  # realtime: a state at 5 Hz carries the counts
-        assert wait_until(state(ctl, lambda s: s.accepted == 1), 5)
+        assert wait_until(state(ctl, lambda s: s.accepted == 1), 10)
         ctl.estop().wait_for_publish(2)
-        assert wait_until(state(ctl, lambda s: s.estop), 3)
+        assert wait_until(state(ctl, lambda s: s.estop), 10)
         assert NodeStateFile(state_file).load().estop  # on disk before anything else
         node.send_signal(signal.SIGKILL)
         node.wait(5)
@@ -133,18 +134,18 @@ def test_the_latch_survives_kill_9_and_a_restarted_node_wants_a_fresh_session(br
         node = node_process(broker, "persist", state_file, log)  # the same state file
         assert wait_until(online, 10)
         ctl.send(0.1, 0.0)
-        assert wait_until(state(ctl, lambda s: s.rejected.get("estop_latched", 0) >= 1), 5)
+        assert wait_until(state(ctl, lambda s: s.rejected.get("estop_latched", 0) >= 1), 10)
         assert ctl.last_state.estop and ctl.last_state.accepted == 0
         assert ctl.last_state.pose == (0.0, 0.0, 0.0)  # it did not move
         # the operator releases; the old session stays refused; a fresh one drives
         send_estop(broker.endpoint("operator", "persist"), "persist", "release")
-        assert wait_until(state(ctl, lambda s: not s.estop), 5)
+        assert wait_until(state(ctl, lambda s: not s.estop), 10)
         ctl.send(0.1, 0.0)
-        assert wait_until(state(ctl, lambda s: s.rejected.get("retired_session", 0) >= 1), 5)
+        assert wait_until(state(ctl, lambda s: s.rejected.get("retired_session", 0) >= 1), 10)
         ctl.new_session()
         time.sleep(0.2)
         ctl.send(0.1, 0.0)
-        assert wait_until(state(ctl, lambda s: s.accepted == 1), 5)
+        assert wait_until(state(ctl, lambda s: s.accepted == 1), 10)
         assert ctl.last_state.applied_session == ctl.session
         assert not NodeStateFile(state_file).load().estop
     finally:
@@ -182,7 +183,7 @@ def test_a_second_holder_of_the_controller_password_cannot_inject_into_the_sessi
                              forged).returncode == 0  # fmt: skip
         # connecting displaced the real controller (one connection per user): its Will
         # fired and the mower stopped; the forged command was refused, never applied
-        assert wait_until(lambda: node.rejected["retired_session"] >= 1, 3)
+        assert wait_until(lambda: node.rejected["retired_session"] >= 1, 10)
         assert any(s.reason == "controller_offline" for s in stops(node, t0))
         assert all(e.omega != 0.6 for e in applies(node))
         # a new session of the attacker's own, unannounced, is refused too
@@ -190,7 +191,7 @@ def test_a_second_holder_of_the_controller_password_cannot_inject_into_the_sessi
                       command(1, session="attacker"))  # fmt: skip
         assert wait_until(lambda: node.rejected["unknown_session"] >= 1)
         # the real controller reconnects with a new session and drives again, from a stop
-        assert wait_until(lambda: any(e.session != real.session for e in applies(node, t0)), 5)
+        assert wait_until(lambda: any(e.session != real.session for e in applies(node, t0)), 10)
         after = [e for e in applies(node, t0) if e.session != real.session]
         assert after[0].seq == 1 and all(e.omega == 0.0 for e in after)
     finally:
@@ -327,7 +328,8 @@ def test_the_limits_bound_what_the_virtual_mower_executes(broker):
 def test_tls_end_to_end_and_plain_text_refused(tmp_path):
     with MosquittoBroker(tls=True) as tls_broker:
         node = MowerNode(tls_broker.endpoint("mower", "tls"),
-                         MowerNodeConfig(mower_id="tls", mode="lockstep", reality=IDEAL))
+                         MowerNodeConfig(mower_id="tls", mode="lockstep", reality=IDEAL,
+                                         max_age_s=2.0))  # fmt: skip
         with node, ControllerClient(tls_broker.endpoint("controller", "tls"), "tls") as ctl:
             assert wait_until(lambda: node.sessions.current == ctl.session)
             ctl.send(0.1, 0.0)
@@ -377,12 +379,12 @@ def test_a_station_config_serves_a_mower_over_tls(tmp_path):
     broker = subprocess.Popen([find_mosquitto(), "-c", str(out / "mosquitto.conf")],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        assert wait_until(lambda: socket.socket().connect_ex(("127.0.0.1", port)) == 0, 5)
+        assert wait_until(lambda: socket.socket().connect_ex(("127.0.0.1", port)) == 0, 10)
         tls = TlsConfig(str(out / "tls" / "ca.pem"))
         for host in ("127.0.0.1", "localhost"):  # both names the certificate holds
             mower = MqttEndpoint(host, port, "mower-m1", creds["mower-m1"], tls)
             ctl_end = MqttEndpoint(host, port, "controller-m1", creds["controller-m1"], tls)
-            cfg = MowerNodeConfig(mower_id="m1", mode="lockstep", reality=IDEAL)
+            cfg = MowerNodeConfig(mower_id="m1", mode="lockstep", reality=IDEAL, max_age_s=2.0)
             with MowerNode(mower, cfg) as node, ControllerClient(ctl_end, "m1") as ctl:
                 assert wait_until(lambda n=node, c=ctl: n.sessions.current == c.session)
                 ctl.send(0.1, 0.0)

@@ -11,11 +11,12 @@ import pytest
 
 from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig, ControlLoop
-from mowerlib.control.behaviour import BehaviourConfig, ChargingContact, DockingBehaviour
+from mowerlib.control.behaviour import BehaviourConfig, DockingBehaviour
 from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.reality import REALITY_PRESETS, SimulatedMower
 from mowerlib.results import PROJECT_ROOT
 from mowerlib.sim.sensors import TruthReader
+from mowerlib.station import ChargingContact
 
 AGENT = PROJECT_ROOT / "results" / "agent.pt"
 REALITY = REALITY_PRESETS["default"]

@@ -166,7 +166,7 @@ def test_messages_round_trip_exactly():
     status = schema.Status("controller", "offline", "controller-m1", "s1", NOW)
     assert schema.parse_status(schema.encode(status)) == status
     state = schema.State("m1", 4, NOW, "lockstep", "step", 2, 7, pose, 0.1, 0.0, False, "",
-                         False, "s1", 9, NOW, 9, 1, {"stale": 2})  # fmt: skip
+                         False, True, "s1", 9, NOW, 9, 1, {"stale": 2})  # fmt: skip
     assert schema.parse_state(schema.encode(state)) == state
     assert schema.parse_estop(schema.encode(schema.Estop("release", NOW))).action == "release"
 
@@ -268,3 +268,20 @@ print(sorted(m for m in sys.modules if m.split(".")[0] in HEAVY))
     run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.strip() == "[]"
+
+
+def test_docking_messages_round_trip_and_bad_ones_are_rejected():
+    request = schema.DockRequest("r1", "dock", NOW)
+    assert schema.parse_dock_request(schema.encode(request)) == request
+    feedback = schema.DockFeedback("r1", "retry", 1, 12.4, NOW)
+    assert schema.parse_dock_feedback(schema.encode(feedback)) == feedback
+    result = schema.DockResult("r1", False, "failed_to_charge", 2, 40.0, "no contact", NOW)
+    assert schema.parse_dock_result(schema.encode(result)) == result
+    bad = [({"action": "park"}, "bad_value"), ({"request_id": "a/b"}, "bad_value"),
+           ({"sent_at": "now"}, "bad_type"), ({"extra": 1}, "unknown_fields")]
+    for change, why in bad:
+        payload = {**json.loads(schema.encode(request)), **change}
+        with pytest.raises(Rejected, match=why):
+            schema.parse_dock_request(json.dumps(payload))
+    with pytest.raises(Rejected, match="bad_value"):
+        schema.parse_dock_result(schema.encode(result).replace(b"failed_to_charge", b"oops"))

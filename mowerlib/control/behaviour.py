@@ -22,7 +22,6 @@ at every change of state and every period.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,44 +29,14 @@ import numpy as np
 
 from mowerlib.control.loop import ControlLoop, LoopOutcome, Plant, Sensor
 from mowerlib.core import CONTROL_PERIOD_S
+from mowerlib.mqtt.wire import DOCK_ERROR_CODES, DOCK_STATES
+from mowerlib.station import ChargingContact
 
 __all__ = ["ERROR_CODES", "STATES", "ChargingContact", "BehaviourConfig", "Feedback",
            "DockingResult", "DockingBehaviour"]  # fmt: skip
 
-ERROR_CODES = {
-    "none": "docked, and the charging contact closed",
-    "failed_to_detect": "the markers were not seen within the detection timeout",
-    "failed_to_control": "the approach ended short of the line (markers lost, or the step "
-                         "limit)",
-    "failed_to_charge": "the line was reached, but the contact did not close after the last "
-                        "retry",
-    "failed_to_stage": "reversing to the staging pose lost the markers or took too long",
-    "aborted": "stopped from outside (the other side went away, or a stop was asked)",
-}  # fmt: skip
-"""Result error code → what it means (Nav2's DockRobot codes, in our words)."""
-
-STATES = ("waiting", "approach", "verify", "charging", "retry", "undock", "done")
-
-
-@dataclass(frozen=True)
-class ChargingContact:
-    """The station's contacts, in the simulator: closed while the rear axle is within
-    `x_tolerance_m` of the station's axis, the heading within `theta_tolerance_deg`, and Y
-    within [line − `y_short_m`, line + `y_over_m`] (the front rods reach sprung pads a little
-    before the line and stay on them a little past it). The defaults, |X| ≤ 2 cm and
-    |θ| ≤ 3°, are what two rods 10 cm apart on pads 6 cm wide tolerate."""
-
-    x_tolerance_m: float = 0.02
-    theta_tolerance_deg: float = 3.0
-    y_short_m: float = 0.02
-    y_over_m: float = 0.05
-    line_y_m: float = 1.0
-
-    def closed(self, pose) -> bool:
-        x, y, theta = (float(p) for p in pose)
-        return (abs(x) <= self.x_tolerance_m
-                and abs(math.degrees(theta)) <= self.theta_tolerance_deg
-                and self.line_y_m - self.y_short_m <= y <= self.line_y_m + self.y_over_m)
+ERROR_CODES = DOCK_ERROR_CODES  # result error code → what it means (the wire's, once)
+STATES = DOCK_STATES
 
 
 @dataclass(frozen=True)

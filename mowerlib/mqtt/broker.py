@@ -10,12 +10,12 @@ One set of credentials per mower: `add_mower(id)` (or `endpoint(role, id)`, whic
 mower when it is new) writes the users `controller-<id>`, `operator-<id>` and `mower-<id>`,
 each allowed only its own mower's topics, and reloads the broker (SIGHUP):
 
-| user | may write | may read |
-|---|---|---|
-| controller-<id> | cmd, sim, estop, status/controller | state, status/# |
-| operator-<id> | estop, estop/release | state, status/# |
-| mower-<id> | state, status/mower | cmd, sim, estop, estop/release, status/# |
-| observer | — | mower/# |
+- `controller-<id>` writes cmd, sim, estop, status/controller, dock/feedback, dock/result;
+  reads state, status/#, dock/request
+- `operator-<id>` writes estop, estop/release; reads state, status/#, dock/#
+- `mower-<id>` writes state, status/mower, dock/request; reads cmd, sim, estop, estop/release,
+  status/#, dock/feedback, dock/result
+- `observer` writes nothing; reads mower/#
 
 `use_username_as_clientid`: the broker replaces every client id by the user name, so a
 connection can only ever displace another of the same user (never the node's or the
@@ -70,14 +70,18 @@ topic write {root}/cmd
 topic write {root}/sim
 topic write {root}/estop
 topic write {root}/status/controller
+topic write {root}/dock/feedback
+topic write {root}/dock/result
 topic read {root}/state
 topic read {root}/status/#
+topic read {root}/dock/request
 
 user operator-{mower_id}
 topic write {root}/estop
 topic write {root}/estop/release
 topic read {root}/state
 topic read {root}/status/#
+topic read {root}/dock/#
 
 user mower-{mower_id}
 topic read {root}/cmd
@@ -85,8 +89,11 @@ topic read {root}/sim
 topic read {root}/estop
 topic read {root}/estop/release
 topic read {root}/status/#
+topic read {root}/dock/feedback
+topic read {root}/dock/result
 topic write {root}/state
 topic write {root}/status/mower
+topic write {root}/dock/request
 
 """
 

@@ -69,6 +69,7 @@ class ControllerClient:
         self.dropped = 0  # commands not sent because the broker was not reachable
         self.on_state = on_state
         self.states: queue.Queue[schema.State] = queue.Queue()
+        self.requests: queue.Queue[tuple[bytes, bool]] = queue.Queue()  # (payload, retained)
         self.last_state: schema.State | None = None
         self.mower_status: schema.Status | None = None
         self.bad_states: int = 0
@@ -131,7 +132,7 @@ class ControllerClient:
             log.error("controller: broker refused the connection: %s", reason_code)
             return
         t = self.topics
-        client.subscribe([(t.state, 0), (t.status_mower, 1)])
+        client.subscribe([(t.state, 0), (t.status_mower, 1), (t.dock_request, 1)])
         with self._publish_lock:
             self._announced = client.publish(t.status_controller, self._status("online"),
                                              qos=1, retain=True)  # fmt: skip
@@ -181,6 +182,8 @@ class ControllerClient:
                     self.on_state(state)
             elif message.topic == self.topics.status_mower:
                 self.mower_status = schema.parse_status(message.payload)
+            elif message.topic == self.topics.dock_request:  # validated by DockingService
+                self.requests.put((bytes(message.payload), bool(message.retain)))
         except Rejected as exc:
             self.bad_states += 1
             log.warning("controller: bad message on %s: %s", message.topic, exc)

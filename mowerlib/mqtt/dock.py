@@ -33,12 +33,15 @@ __all__ = ["add_dock_arguments", "main_dock", "COLOR_READER", "P_CONTROLLER"]
 
 log = logging.getLogger(__name__)
 COLOR_READER = "color"
+SIM_CAMERA = "sim"
 P_CONTROLLER = "p-controller"
 
 
 def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of `mowerlib dock`."""
-    parser.add_argument("--camera", required=True, help="webcam index (0, 1, ...) or a video file")
+    parser.add_argument("--camera", required=True,
+                        help="webcam index (0, 1, ...), a video file, or 'sim' (sim-style "
+                             "frames at the pose a virtual mower reports)")  # fmt: skip
     parser.add_argument("--broker", required=True, help="HOST:PORT of the MQTT broker")
     parser.add_argument("--id", default="mower1", help="mower id: topics mower/<id>/...")
     parser.add_argument("--detector", required=True,
@@ -57,6 +60,13 @@ def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=5.0, help="commands per second (5 Hz)")
     parser.add_argument("--max-steps", type=int, default=300, help="frames before giving up")
     parser.add_argument("--stop-rule", choices=("predictive", "paper"), default="predictive")
+    parser.add_argument("--serve", action="store_true",
+                        help="wait for the mower's dock requests and run the docking "
+                             "behaviour for each (feedback and result over MQTT)")
+    parser.add_argument("--max-requests", type=int, default=None,
+                        help="with --serve: exit after this many requests")
+    parser.add_argument("--max-retries", type=int, default=2,
+                        help="with --serve: approaches after the first")  # fmt: skip
     parser.add_argument("--log-level", default="INFO")
 
 
@@ -91,16 +101,52 @@ def _build_loop(args: argparse.Namespace):
     return ControlLoop(policy, actions, geometry, reader=reader, config=config), size
 
 
-def main_dock(args: argparse.Namespace) -> int:
-    """Run the dock; 0 when the loop stopped at the line, 1 otherwise."""
+def _camera(args: argparse.Namespace, size):
+    """A webcam or video (`VideoCamera`), or `sim`: sim-style frames rendered at the pose
+    the mower reports (a virtual mower's stand-in for a camera, for trying `--serve`)."""
+    if args.camera == SIM_CAMERA:
+        from mowerlib.geometry import GeometryConfig
+        from mowerlib.sim.sensors import RenderedCamera
+
+        return RenderedCamera("sim", GeometryConfig(), seed=0)
     from mowerlib.control import VideoCamera
 
+    return VideoCamera(args.camera, size=size)
+
+
+def serve(args: argparse.Namespace, controller: ControllerClient, stop: threading.Event) -> int:
+    """`--serve`: the docking behaviour for each of the mower's requests."""
+    from mowerlib.control.behaviour import BehaviourConfig, DockingBehaviour
+    from mowerlib.mqtt.docking import DockingService
+
+    loop, size = _build_loop(args)
+    camera = _camera(args, size)
+    config = BehaviourConfig(max_retries=args.max_retries, dt_s=1.0 / args.rate)
+
+    def run_behaviour(action, plant, on_feedback, should_abort):
+        behaviour = DockingBehaviour(loop, config, charging=lambda p: p.charging,
+                                     on_feedback=on_feedback, should_abort=should_abort)
+        return (behaviour.dock if action == "dock" else behaviour.undock)(plant, camera)
+
+    service = DockingService(controller, run_behaviour)
+    served = service.serve(stop, args.max_requests)
+    ok = sum(r.success for r in service.results)
+    print(f"dock --serve: {served} requests, {ok} succeeded; results "
+          f"{[r.error_code for r in service.results]}; rejected {dict(service.rejected)}")
+    return 0 if ok == served else 1
+
+
+def main_dock(args: argparse.Namespace) -> int:
+    """Run the dock; 0 when the loop stopped at the line (or, with --serve, every request
+    succeeded), 1 otherwise."""
     logging.basicConfig(level=args.log_level.upper(),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")  # fmt: skip
     if not args.rate > 0:
         raise ValueError(f"--rate must be > 0 Hz, got {args.rate}")
+    if args.serve:
+        return _with_controller(args, serve)
     loop, size = _build_loop(args)
-    camera = VideoCamera(args.camera, size=size)
+    camera = _camera(args, size)
     host, port = parse_broker(args.broker)
     endpoint = MqttEndpoint(host, port, args.user or f"controller-{args.id}",
                             read_password(args.password, args.password_file),
@@ -112,7 +158,7 @@ def main_dock(args: argparse.Namespace) -> int:
     ended = {"reason": "interrupted"}
 
     def next_command(tick: Tick):
-        frame = camera.capture()
+        frame = camera.observe(controller.last_state and controller.last_state.pose)["frame"]
         if frame is None:
             ended["reason"] = "camera_ended"
             return None
@@ -131,11 +177,28 @@ def main_dock(args: argparse.Namespace) -> int:
         controller.run(next_command, stop)
     finally:
         controller.close()  # zero velocity, then offline
-        camera.close()
+        getattr(camera, "close", lambda: None)()
     print(f"dock: stopped after {loop.steps} frames ({ended['reason']}); sent "
           f"{controller.sent} commands, dropped {controller.dropped}; missed detections "
           f"{loop.missed_total}")  # fmt: skip
     return 0 if ended["reason"] == "observed_y" else 1
+
+
+def _with_controller(args: argparse.Namespace, body) -> int:
+    host, port = parse_broker(args.broker)
+    endpoint = MqttEndpoint(host, port, args.user or f"controller-{args.id}",
+                            read_password(args.password, args.password_file),
+                            tls_from_args(args))  # fmt: skip
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
+    controller = ControllerClient(endpoint, args.id, period_s=1.0 / args.rate)
+    try:
+        controller.connect(wait_s=10.0)
+        return body(args, controller, stop)
+    finally:
+        controller.close()  # zero velocity, then offline
 
 
 if __name__ == "__main__":  # python -m mowerlib.mqtt.dock ... (before the CLI wires it)

@@ -2,8 +2,8 @@
 
 It subscribes to `cmd`, `estop`, `estop/release`, `sim` and the controller's status,
 validates every message (`schema`, `commands`), applies accepted commands to a
-`MotorDriver` and publishes its state. Each fail-safe rule is a stop (v = ω = 0) with a
-reason in the state and the log:
+`MotorDriver` and publishes its state (with `charging`: the virtual station's contact, or a
+charger's report). Each fail-safe rule is a stop (v = ω = 0) with a reason:
 
 - `watchdog`: no valid command for `watchdog_s` (0.5 s), on the node's own timer;
 - `controller_offline`: the controller's session went `offline` (its Last Will after a
@@ -22,10 +22,8 @@ With a state file, a restarted node comes up latched if it was, and retires ever
 of its previous runs. Retained commands and sim messages are refused (`retained`); the
 velocity limits bound the command and what the virtual mower executes. Rejections are
 counted by reason (in every state message) and logged at most once a second per reason.
-
-Modes: `lockstep` — one simulation step per accepted command and a state after each
-(`mowerlib.mqtt.lockstep`); `realtime` — physics at 5 Hz on a drift-free timer, a state
-per physics step.
+Modes: `lockstep`, a simulation step and a state per accepted command (`lockstep`);
+`realtime`, physics and a state at 5 Hz on a drift-free timer.
 """
 
 from __future__ import annotations
@@ -51,10 +49,12 @@ from mowerlib.mqtt.transport import (
     guarded,
     new_client,
 )
+from mowerlib.station import ChargingContact
 
 __all__ = ["MowerNodeConfig", "MowerNode", "NodeEvent", "MODES"]
 
 log = logging.getLogger(__name__)
+_CONTACT = ChargingContact()  # the virtual station's pads
 
 
 class MowerNode:
@@ -101,9 +101,7 @@ class MowerNode:
         self._threads: list[threading.Thread] = []
         self.client = None
 
-    @property
-    def estop(self) -> bool:
-        return self.latch.latched
+    estop = property(lambda self: self.latch.latched)  # the e-stop is latched
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, wait_s: float | None = 5.0) -> MowerNode:
@@ -374,10 +372,13 @@ class MowerNode:
             pose = trajectory[-1] if trajectory is not None else None
         held = getattr(self.drive, "command", (0.0, 0.0))
         session, seq, sent_at = self.applied
+        charging = (_CONTACT.closed(pose) if isinstance(self.drive, SimulatedDrive) and pose
+                    else bool(getattr(self.drive, "charging", False)))  # a charger's report
         state = schema.State(
             self.config.mower_id, self.state_seq, time.time(), self.config.mode, event,
             self.trial, step, pose, held[0], held[1], self.stopped, self.stop_reason,
-            self.estop, session, seq, sent_at, self.accepted, self.clamped, dict(self.rejected),
+            self.estop, charging, session, seq, sent_at, self.accepted, self.clamped,
+            dict(self.rejected),
         )  # fmt: skip
         self.state_seq += 1
         if self.client is not None and self.connected.is_set():

@@ -43,6 +43,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from mowerlib.mqtt.wire import (
+    DOCK_ERROR_CODES,
+    DOCK_STATES,
     MAX_INT_DIGITS,
     MAX_PAYLOAD_BYTES,
     MAX_SEQ,
@@ -78,6 +80,14 @@ __all__ = [
     "MAX_SEQ",
     "MAX_SEQ_STEP",
     "REALITY_WIRE_LIMITS",
+    "DOCK_STATES",
+    "DOCK_ERROR_CODES",
+    "DockRequest",
+    "DockFeedback",
+    "DockResult",
+    "parse_dock_request",
+    "parse_dock_feedback",
+    "parse_dock_result",
     "REASONS",
     "Topics",
     "Rejected",
@@ -139,6 +149,18 @@ class Topics:
     def status_mower(self) -> str:
         return f"{self.root}/status/mower"
 
+    @property
+    def dock_request(self) -> str:
+        return f"{self.root}/dock/request"
+
+    @property
+    def dock_feedback(self) -> str:
+        return f"{self.root}/dock/feedback"
+
+    @property
+    def dock_result(self) -> str:
+        return f"{self.root}/dock/result"
+
 
 # ---------------------------------------------------------------------- messages
 @dataclass(frozen=True)
@@ -178,6 +200,7 @@ class State:
     stopped: bool
     stop_reason: str  # why it is stopped ("" while driving)
     estop: bool  # the emergency stop is latched
+    charging: bool  # the charging contact is closed (the station's pads, or the charger)
     applied_session: str  # the last applied command's session ("" before any)
     applied_seq: int  # and sequence number (−1 before any)
     applied_sent_at: float  # and its time stamp (0 before any)
@@ -192,6 +215,7 @@ _STATE = {
     "event": _choice("reset", "step", "stop", "tick"),
     "trial": lambda n, v: _integer(n, v, -1), "step": _integer, "pose": _pose_or_none,
     "v": _number, "omega": _number, "stopped": _flag, "stop_reason": _text, "estop": _flag,
+    "charging": _flag,
     "applied_session": _text, "applied_seq": lambda n, v: _integer(n, v, -1),
     "applied_sent_at": _number, "accepted": _integer, "clamped": _integer, "rejected": _counts,
 }  # fmt: skip
@@ -277,3 +301,57 @@ def parse_sim(payload, max_bytes: int = MAX_PAYLOAD_BYTES) -> SimReset | SimStop
         raise Rejected("bad_value", f"sim op must be 'reset' or 'stop', got {op!r}"[:80])
     _exact_fields(obj, {"schema", *checks}, f"sim {op}")
     return cls(**{name: check(name, obj[name]) for name, check in checks.items()})
+
+
+# ---------------------------------------------------------------------- docking
+@dataclass(frozen=True)
+class DockRequest:
+    """The mower asks to dock (or to undock); the controller answers on feedback/result."""
+
+    request_id: str
+    action: str  # "dock" or "undock"
+    sent_at: float
+
+
+@dataclass(frozen=True)
+class DockFeedback:
+    """The behaviour's progress, at every change of state and every period."""
+
+    request_id: str
+    state: str  # one of DOCK_STATES
+    retries: int
+    elapsed_s: float
+    sent_at: float
+
+
+@dataclass(frozen=True)
+class DockResult:
+    """How a request ended: `error_code` is a key of DOCK_ERROR_CODES ("none": success)."""
+
+    request_id: str
+    success: bool
+    error_code: str
+    retries: int
+    elapsed_s: float
+    detail: str
+    sent_at: float
+
+
+_DOCK_REQUEST = {"request_id": _ident, "action": _choice("dock", "undock"), "sent_at": _number}
+_DOCK_FEEDBACK = {"request_id": _ident, "state": _choice(*DOCK_STATES), "retries": _integer,
+                  "elapsed_s": _number, "sent_at": _number}  # fmt: skip
+_DOCK_RESULT = {"request_id": _ident, "success": _flag,
+                "error_code": _choice(*DOCK_ERROR_CODES), "retries": _integer,
+                "elapsed_s": _number, "detail": _text, "sent_at": _number}  # fmt: skip
+
+
+def parse_dock_request(payload, max_bytes: int = MAX_PAYLOAD_BYTES) -> DockRequest:
+    return _parse(DockRequest, _DOCK_REQUEST, payload, max_bytes, "dock request")
+
+
+def parse_dock_feedback(payload, max_bytes: int = MAX_PAYLOAD_BYTES) -> DockFeedback:
+    return _parse(DockFeedback, _DOCK_FEEDBACK, payload, max_bytes, "dock feedback")
+
+
+def parse_dock_result(payload, max_bytes: int = MAX_PAYLOAD_BYTES) -> DockResult:
+    return _parse(DockResult, _DOCK_RESULT, payload, max_bytes, "dock result")

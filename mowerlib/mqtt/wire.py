@@ -31,6 +31,19 @@ REALITY_WIRE_LIMITS = {
     "image_noise_sigma": 100.0, "reading_noise_px": 100.0, "drop_probability": 1.0,
 }  # fmt: skip
 
+DOCK_STATES = ("waiting", "approach", "verify", "charging", "retry", "undock", "done")
+DOCK_ERROR_CODES = {
+    "none": "docked, and the charging contact closed (or undocked to the staging pose)",
+    "failed_to_detect": "the markers were not seen within the detection timeout",
+    "failed_to_control": "the approach ended short of the line (markers lost, or the step "
+                         "limit)",
+    "failed_to_charge": "the line was reached, but the contact did not close after the last "
+                        "retry",
+    "failed_to_stage": "reversing to the staging pose lost the markers or took too long",
+    "aborted": "stopped from outside (the other side went away, or a stop was asked)",
+}  # fmt: skip
+"""A docking's result error code → what it means (Nav2's DockRobot codes, in our words)."""
+
 REASONS = {
     "too_large": "payload above the size limit",
     "not_utf8": "payload is not UTF-8 text",

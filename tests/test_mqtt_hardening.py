@@ -86,8 +86,9 @@ def test_an_estop_with_a_400_digit_time_stamp_stops_a_driving_mower(broker, tmp_
         # (on a loaded machine the starved controller may trip the watchdog first)
         assert "estop" in [s.reason for s in stops(node, t0)] and node.drive.command == (0, 0)
         assert node.rejected["number_too_long"] == 1 and node.callback_errors == []
-        time.sleep(0.6)  # the controller keeps sending: every command refused, none applied
-        assert not applies(node, t0) and node.rejected["estop_latched"] >= 2
+        latched_at = node.history("estop")[0].wall_time
+        time.sleep(1.0)  # the controller keeps sending: every command refused, none applied
+        assert not applies(node, latched_at) and node.rejected["estop_latched"] >= 2
         # the same literal in v, ω or sent_at of a command, and in a sim reset, is counted
         announce(broker, "huge", "hand")
         for field in ("v", "omega", "sent_at"):

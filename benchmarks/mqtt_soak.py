@@ -2,8 +2,8 @@
 
     python benchmarks/mqtt_soak.py --runs 20 --json results/benchmarks/mqtt_soak.json
 
-Each run is a fresh `pytest` process over tests/test_mqtt_schema.py, tests/test_mqtt.py and
-tests/test_mqtt_hardening.py (a real Mosquitto per module). The record lists every run's
+Each run is a fresh `pytest` process over the four MQTT test files (a real Mosquitto per
+module). The record lists every run's
 exit code, counts, failures by test id and seconds, and whether all runs passed in a row.
 """
 
@@ -19,7 +19,8 @@ import sys
 import time
 from pathlib import Path
 
-SUITES = ["tests/test_mqtt_schema.py", "tests/test_mqtt.py", "tests/test_mqtt_hardening.py"]
+SUITES = ["tests/test_mqtt_schema.py", "tests/test_mqtt.py", "tests/test_mqtt_hardening.py",
+          "tests/test_mqtt_docking.py"]
 
 
 def one_run(extra: list[str]) -> dict:

@@ -32,6 +32,15 @@ system-deps:
 		else \
 			echo "mosquitto is missing: run 'sudo apt-get install mosquitto mosquitto-clients'" >&2; exit 1; \
 		fi; }
+	@# headless MuJoCo rendering (MUJOCO_GL=egl): glvnd's EGL and OpenGL, Mesa's EGL vendor
+	@# library and its software rasteriser (swrast/llvmpipe); Debian 12 package names
+	@{ ldconfig -p | grep -q libEGL_mesa.so.0 && ldconfig -p | grep -q libOpenGL.so.0 && \
+		ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1; } || { \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libegl1 libegl-mesa0 libopengl0 libgl1-mesa-dri; \
+		else \
+			echo "EGL rendering is missing: run 'sudo apt-get install libegl1 libegl-mesa0 libopengl0 libgl1-mesa-dri'" >&2; exit 1; \
+		fi; }
 
 test: $(VENV)/.installed system-deps
 	$(BIN)/ruff check .

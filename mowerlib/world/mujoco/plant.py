@@ -1,0 +1,156 @@
+"""The plant: a MuJoCo mower that takes (v, ω) commands at 5 Hz.
+
+A command becomes the two wheels' speed targets through the track width,
+ω_left = (v − ω·b/2)/r and ω_right = (v + ω·b/2)/r. Each wheel's motor driver runs a PI
+speed loop on its encoder at the physics rate and applies a torque within the motor's limit
+(anti-windup: the integral holds while the torque is saturated); the tyres' friction on the
+ground, the body's mass and inertia and the skid decide what the mower does (acceleration,
+slip and drift come from the physics; there is no hand-set noise). The loop is computed here
+rather than as MuJoCo velocity actuators because an implicit integrator's actuator damping
+ignores the torque limit (the wheels then spin up as if far heavier) and an explicit
+velocity actuator stiff enough to track has no integral action (8 % speed lag in a turn).
+It stands where `mowerlib.reality.SimulatedMower` does in `run_closed_loop(loop, plant,
+sensor)`: `pose`, `trajectory`, `apply(v, ω)`, `stop()`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from mowerlib.world.mujoco.model import MowerModel, build_model, import_mujoco
+
+__all__ = ["MujocoMower", "REST_SPEED_M_S"]
+
+REST_SPEED_M_S = 1e-3  # below this (and 1 mrad/s) the mower counts as at rest
+MAX_REST_S = 2.0  # s of physics `stop` waits at most for the mower to come to rest
+
+
+def _yaw_quat(theta: float) -> np.ndarray:
+    """Body quaternion (w, x, y, z) of heading θ (from +Y): the body's x axis points along
+    (−sin θ, cos θ), a yaw of θ + 90° about +Z."""
+    half = (theta + math.pi / 2) / 2
+    return np.array([math.cos(half), 0.0, 0.0, math.sin(half)])
+
+
+class MujocoMower:
+    """One mower in a compiled scene (`MowerModel`), placed at a start pose and settled.
+
+    `apply(v, ω)` sends one command and runs one control period of physics (the command sent
+    `command_latency_steps` periods earlier is the one executed, zero before the first);
+    `stop()` sends zero, runs the commands in flight out, and waits until the mower is at
+    rest. `pose` is the rear-axle midpoint's (X, Y) and the heading θ (from +Y).
+    """
+
+    def __init__(
+        self, start_pose, mower_model: MowerModel | None = None, settle: bool = True
+    ) -> None:
+        self.mujoco = import_mujoco()
+        self.scene = mower_model or build_model()
+        self.model = self.scene.model
+        self.data = self.mujoco.MjData(self.model)
+        w = self.scene.world
+        self.half_track = w.track_width_m / 2
+        self.wheel_radius = w.wheel_radius_m
+        self.substeps = w.substeps
+        self.dt = w.control_period_s
+        self.in_flight: deque[tuple[float, float]] = deque([(0.0, 0.0)] * w.command_latency_steps)
+        self.kp, self.ki, self.torque = (
+            w.wheel_speed_gain,
+            w.wheel_speed_integral_gain,
+            w.wheel_torque_nm,
+        )
+        joint = self.mujoco.mjtObj.mjOBJ_JOINT
+        names = ("left_wheel", "right_wheel")
+        ids = [self.mujoco.mj_name2id(self.model, joint, n) for n in names]
+        self.wheel_dofs = np.array([self.model.jnt_dofadr[i] for i in ids])
+        self.target = np.zeros(2)
+        self.integral = np.zeros(2)
+        self.place(start_pose, settle)
+        self.trajectory = [self.pose]
+
+    # ------------------------------------------------------------------ state
+    def place(self, pose, settle: bool = True) -> None:
+        """Put the mower at (X m, Y m, θ rad) just above the ground and let it settle (or,
+        without `settle`, with its wheels exactly on flat ground: a pose to render)."""
+        x, y, theta = (float(p) for p in pose)
+        mj = self.mujoco
+        mj.mj_resetData(self.model, self.data)
+        ground = max(self.scene.ground_height(px, py) for px, py in self._footprint(x, y, theta))
+        q = self.scene.free_qpos
+        lift = 0.003 if settle else 0.0
+        self.data.qpos[q : q + 3] = (x, y, ground + self.wheel_radius + lift)
+        self.data.qpos[q + 3 : q + 7] = _yaw_quat(theta)
+        self.data.ctrl[:] = 0.0
+        self.target = np.zeros(2)
+        self.integral = np.zeros(2)
+        mj.mj_forward(self.model, self.data)
+        if settle:
+            self._physics(round(self.scene.world.settle_s / self.model.opt.timestep))
+        self.data.time = 0.0
+
+    def _footprint(self, x: float, y: float, theta: float):
+        s, c = math.sin(theta), math.cos(theta)
+        fwd = self.scene.world.skid_forward_m
+        for f, left in ((0.0, self.half_track), (0.0, -self.half_track), (fwd, 0.0)):
+            yield x - s * f - c * left, y + c * f - s * left
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        b = self.scene.mower_body
+        x, y = float(self.data.xpos[b, 0]), float(self.data.xpos[b, 1])
+        fwd = self.data.xmat[b].reshape(3, 3)[:, 0]  # body x axis in the world
+        return (x, y, math.atan2(-float(fwd[0]), float(fwd[1])))
+
+    @property
+    def speeds(self) -> tuple[float, float]:
+        """Planar speed (m/s) of the body origin and yaw rate (rad/s), from the free joint."""
+        v = self.scene.free_qvel
+        lin = self.data.qvel[v : v + 3]
+        return float(math.hypot(lin[0], lin[1])), float(self.data.qvel[v + 5])
+
+    # ------------------------------------------------------------------ commands
+    def wheel_targets(self, v: float, omega: float) -> tuple[float, float]:
+        """(left, right) wheel speed targets (rad/s) for a body command (v m/s, ω rad/s)."""
+        return ((v - omega * self.half_track) / self.wheel_radius,
+                (v + omega * self.half_track) / self.wheel_radius)  # fmt: skip
+
+    def run(self, v: float, omega: float, seconds: float) -> None:
+        """Hold one command for `seconds` of physics (no latency; for tests and the env)."""
+        self.target = np.array(self.wheel_targets(v, omega))
+        self._physics(round(seconds / self.model.opt.timestep))
+
+    def _physics(self, steps: int) -> None:
+        """`steps` physics steps, the motor drivers' PI speed loops updated at each."""
+        model, data, step = self.model, self.data, self.mujoco.mj_step
+        dt = model.opt.timestep
+        for _ in range(steps):
+            error = self.target - data.qvel[self.wheel_dofs]  # (2,) rad/s
+            torque = self.kp * error + self.ki * self.integral
+            free = np.abs(torque) < self.torque  # anti-windup: integrate only when unsaturated
+            self.integral[free] += error[free] * dt
+            data.ctrl[:] = np.clip(torque, -self.torque, self.torque)
+            step(model, data)
+        self.mujoco.mj_forward(model, data)
+
+    def apply(self, v: float, omega: float) -> tuple[float, float, float]:
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            raise ValueError(f"command must be finite, got v={v!r}, ω={omega!r}")
+        self.in_flight.append((float(v), float(omega)))
+        self.run(*self.in_flight.popleft(), self.dt)
+        self.trajectory.append(self.pose)
+        return self.pose
+
+    def stop(self) -> tuple[float, float, float]:
+        """Zero command; the in-flight commands still run, then the mower comes to rest."""
+        for _ in range(len(self.in_flight)):
+            self.apply(0.0, 0.0)
+        for _ in range(round(MAX_REST_S / self.dt)):
+            v, w = self.speeds
+            if v < REST_SPEED_M_S and abs(w) < REST_SPEED_M_S:
+                break
+            self.run(0.0, 0.0, self.dt)
+        self.trajectory.append(self.pose)
+        return self.pose

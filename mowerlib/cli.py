@@ -73,7 +73,12 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         return 0
     if args.style is None or args.n is None:
         raise ValueError("--style and --n are required unless --import-from is given")
-    counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet)
+    if args.style == "mujoco":  # MuJoCo frames, labels from its segmentation (issue 10)
+        from mowerlib.world.mujoco.dataset import make_mujoco_dataset
+
+        counts = make_mujoco_dataset(args.n, args.out, args.seed, progress=not args.quiet)
+    else:
+        counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet)
     print(f"wrote {args.style}-style dataset {counts} to {args.out}")
     return 0
 
@@ -235,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_cmd_bench_sim)
 
     ds = sub.add_parser("dataset", help="render a labelled dataset in YOLO format, or import one")
-    ds.add_argument("--style", choices=["sim", "field"])
+    ds.add_argument("--style", choices=["sim", "field", "mujoco"])
     ds.add_argument("--n", type=int, help="number of images (split 80/10/10)")
     ds.add_argument("--out", required=True)
     ds.add_argument("--seed", type=int, default=0)

@@ -162,13 +162,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     reality = load_reality(args.reality)
     closed_loop = args.detector is not None or args.reality != "ideal" or args.transport != "inproc"
     closed_loop = closed_loop or args.controller != "ddqn" or args.loop
+    closed_loop = closed_loop or args.install is not None or args.camera_file is not None
     setup = None
     if closed_loop:
+        from mowerlib.control.calibration import apply_install, load_camera_file
+        from mowerlib.geometry import GeometryConfig
+
         # the controller is configured for the latency of the system it runs on
         control = ControlConfig(assumed_latency_steps=reality.latency_steps)
         setup = LoopSetup(
             detector=args.detector, style=args.style, reality=reality, control=control,
             transport=args.transport, broker=args.broker,
+            install=apply_install(GeometryConfig(), args.install) if args.install else None,
+            camera=load_camera_file(args.camera_file) if args.camera_file else None,
         )  # fmt: skip
     label = args.label or ""
     if args.behaviour == "dock":
@@ -319,6 +325,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="closed loop even with perfect readings, ideal reality")  # fmt: skip
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--label", default=None, help="name for Fig. 6 and the tables")
+    ev.add_argument("--install", default=None,
+                    help="the camera as installed: GeometryConfig overrides in JSON (default: "
+                         "nominal with the reality model's mounting error)")
+    ev.add_argument("--camera-file", default=None,
+                    help="what the software knows of the camera (from mowerlib calibrate)")
     ev.add_argument("--behaviour", choices=["approach", "dock"], default="approach",
                     help="approach: the loop once (Table I); dock: the docking behaviour "
                          "(charging check, retries) with its charging rate")  # fmt: skip
@@ -341,6 +352,11 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--executed", default=None, help="where executed notebooks go")
     rep.add_argument("--only", nargs="*", help="notebook names or stems to run")
     rep.set_defaults(func=_cmd_reproduce)
+    from mowerlib.control.calibration import add_calibrate_arguments, main_calibrate
+
+    cal = sub.add_parser("calibrate", help="the installed camera from frames at marked poses")
+    add_calibrate_arguments(cal)
+    cal.set_defaults(func=main_calibrate)
     from mowerlib.sweep import add_sweep_arguments, main_sweep
 
     sweep = sub.add_parser("sweep", help="run a grid of pipeline stages on Ray (resumable)")

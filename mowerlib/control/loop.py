@@ -47,6 +47,7 @@ class ControlLoop:
         geometry: Geometry | GeometryConfig | None = None,
         reader: Callable[[np.ndarray], np.ndarray] | None = None,
         config: ControlConfig | None = None,
+        policy_geometry: Geometry | GeometryConfig | None = None,
     ) -> None:
         self.policy = policy
         self.actions = np.asarray(actions, dtype=float)
@@ -61,6 +62,12 @@ class ControlLoop:
         if isinstance(geometry, GeometryConfig) or geometry is None:
             geometry = Geometry(geometry or GeometryConfig())
         self.geometry = geometry
+        # the camera the policy was trained with, when the installed one (`geometry`, e.g.
+        # calibrated by `mowerlib.control.calibration`) differs: the policy is given the
+        # readings that camera would have seen at the estimated pose (re-projection)
+        if isinstance(policy_geometry, GeometryConfig):
+            policy_geometry = Geometry(policy_geometry)
+        self.policy_geometry = policy_geometry
         self.reader = reader
         self.config = config or ControlConfig()
         self.slow_zone = SlowZone(self.actions, self.config)
@@ -101,7 +108,7 @@ class ControlLoop:
         rest = self.prediction.rest(pose)
         if self.stop_rule.before_policy(pose):
             return self._stop("observed_y", held, missed, pose)
-        obs = self._observation(self.prediction.policy_readings(held, rest))
+        obs = self._observation(self._policy_readings(held, pose, rest))
         action = self.slow_zone.choose(self.policy, obs, self.slow_zone.applies(rest[1]))
         v, omega = (float(x) for x in self.actions[action])
         if self.stop_rule.after_policy(rest, v):
@@ -133,6 +140,12 @@ class ControlLoop:
             return missing, self.geometry.estimate_pose(raw)[0]
         passed, pose = self.gate.check(raw, self.last_pose)
         return (missing, pose) if passed else (np.ones(READING_SIZE, dtype=bool), None)
+
+    def _policy_readings(self, held: np.ndarray, pose, rest) -> np.ndarray:
+        if self.policy_geometry is None:
+            return self.prediction.policy_readings(held, rest)
+        at = rest if self.config.compensate_latency else pose
+        return self.policy_geometry.marker_centers(np.asarray(at, dtype=float))[0]
 
     def _observation(self, readings: np.ndarray) -> np.ndarray:
         """The policy's input (12,): its last three readings, oldest first."""

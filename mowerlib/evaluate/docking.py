@@ -25,10 +25,9 @@ from mowerlib.control.behaviour import ERROR_CODES, BehaviourConfig, DockingBeha
 from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig
 from mowerlib.evaluate.metrics import TrialResult, success_rate, table1
 from mowerlib.evaluate.protocols import protocol_trials
-from mowerlib.evaluate.runners import MOUNTING_SEED, LoopSetup, loop_sensor
+from mowerlib.evaluate.runners import LoopSetup, installed_camera, loop_sensor
 from mowerlib.evaluate.writers import describe_setup, write_results
-from mowerlib.geometry import Geometry
-from mowerlib.reality import SimulatedMower, mounted_camera
+from mowerlib.reality import SimulatedMower
 
 __all__ = ["run_docking_trials", "evaluate_docking", "docking_stats"]
 
@@ -57,16 +56,14 @@ def run_docking_trials(policy, protocol: str = "paper90", *, seed: int = 0,
         from mowerlib.detect.infer import MarkerDetector
 
         detector = MarkerDetector.load(detector)
-    installed = mounted_camera(docking.geometry, setup.reality,
-                               np.random.default_rng([seed, MOUNTING_SEED]))  # fmt: skip
+    installed, geometry, training = installed_camera(setup, docking.geometry, seed)
     control = dataclasses.replace(setup.control, max_steps=max_steps, dt_s=docking.dt_s)
-    geometry = Geometry(docking.geometry)
     behaviour = behaviour or BehaviourConfig(dt_s=docking.dt_s)
     target_y = float(geometry.target_pose[1])
     out = []
     for t in protocol_trials(protocol, seed, n_trials):
         start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-        loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+        loop = ControlLoop(policy, docking.action_array, geometry, detector, control, training)
         mower = SimulatedMower(start, setup.reality, docking.dt_s, np.random.default_rng(t.seed))
         r = DockingBehaviour(loop, behaviour).dock(mower, loop_sensor(setup, installed, t.seed))
         x, y, th = r.final_pose

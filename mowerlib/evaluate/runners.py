@@ -56,6 +56,11 @@ class LoopSetup:
     control: ControlConfig = field(default_factory=ControlConfig)
     transport: str = "inproc"  # "inproc", or "mqtt" (lockstep through a real Mosquitto)
     broker: str | None = None  # HOST:PORT of a broker with a lockstep node; None: start one
+    install: GeometryConfig | None = None  # the camera as installed (None: nominal + the
+    # reality model's mounting error); `camera`: what the software knows of it (a camera
+    # file from `mowerlib calibrate`; None: the nominal camera). With `camera` the loop
+    # estimates with it and re-projects into the training camera for the policy.
+    camera: GeometryConfig | None = None
 
     def __post_init__(self) -> None:
         if self.transport not in TRANSPORTS:
@@ -143,6 +148,18 @@ def loop_sensor(setup: LoopSetup, installed: GeometryConfig, seed: int):
     return TruthReader(installed, setup.reality, seed=seed)
 
 
+def installed_camera(setup: LoopSetup, nominal: GeometryConfig, run_seed: int):
+    """(the camera as installed, the `Geometry` the software estimates with, the training
+    camera for re-projection or None)."""
+    installed = setup.install
+    if installed is None:
+        rng = np.random.default_rng([run_seed, MOUNTING_SEED])
+        installed = mounted_camera(nominal, setup.reality, rng)
+    if setup.camera is None:
+        return installed, Geometry(nominal), None  # the software assumes the nominal camera
+    return installed, Geometry(setup.camera), Geometry(nominal)
+
+
 def _lockstep_rig(setup: LoopSetup):
     """The rig a "mqtt" transport runs through (a context manager), None in process."""
     if setup.transport != "mqtt":
@@ -165,16 +182,15 @@ def _run_loop(
 
         detector = MarkerDetector.load(detector)
     reality = setup.reality
-    rng = np.random.default_rng([run_seed, MOUNTING_SEED])
-    installed = mounted_camera(docking.geometry, reality, rng)
+    installed, geometry, training = installed_camera(setup, docking.geometry, run_seed)
     control = dataclasses.replace(setup.control, max_steps=max_steps, dt_s=docking.dt_s)
-    geometry = Geometry(docking.geometry)  # what the software assumes
     target_y = float(geometry.target_pose[1])
     results = []
     with _lockstep_rig(setup) as rig:
         for t in trials:
             start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-            loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+            loop = ControlLoop(policy, docking.action_array, geometry, detector, control,
+                               training)  # fmt: skip
             sensor = loop_sensor(setup, installed, t.seed)
             if rig is not None:
                 out = rig.run(loop, start, reality, t.seed, sensor)

@@ -72,4 +72,12 @@ def describe_setup(setup: LoopSetup) -> dict:
         "reality": dataclasses.asdict(setup.reality),
         "control": dataclasses.asdict(setup.control),
         "transport": setup.transport,
+        **({"install": _camera_fields(setup.install)} if setup.install is not None else {}),
+        **({"camera_file": _camera_fields(setup.camera)} if setup.camera is not None else {}),
     }
+
+
+def _camera_fields(camera) -> dict:
+    from mowerlib.control.calibration import CALIBRATED_FIELDS
+
+    return {f: getattr(camera, f) for f in ("camera_y_m", *CALIBRATED_FIELDS)}

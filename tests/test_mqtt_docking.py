@@ -97,7 +97,7 @@ def test_request_feedback_result_and_a_bad_request(broker):
         assert result.request_id == rid and result.success and result.error_code == "none"
         states = [f.state for f in watcher.feedback if f.request_id == rid]
         assert "approach" in states and states[-2:] == ["charging", "done"]
-        assert ctl.last_state.charging and node.stopped
+        assert ctl.last_state.charging and node.drive.command == (0.0, 0.0)  # held at rest
         # and back to the staging pose
         rid2 = request_dock(node, "undock")
         assert wait_until(lambda: len(watcher.results) == 2, 60)

@@ -90,6 +90,10 @@ def test_an_estop_with_a_400_digit_time_stamp_stops_a_driving_mower(broker, tmp_
         time.sleep(1.0)  # the controller keeps sending: every command refused, none applied
         assert not applies(node, latched_at) and node.rejected["estop_latched"] >= 2
         # the same literal in v, ω or sent_at of a command, and in a sim reset, is counted
+        # (sent as the controller's user: the controller process goes first, or it would
+        # reconnect and displace the hand-made publishes)
+        proc.kill()
+        proc.wait()
         announce(broker, "huge", "hand")
         for field in ("v", "omega", "sent_at"):
             text = command(1, session="hand", **{field: 0}).replace(f'"{field}": 0',

@@ -153,6 +153,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    if args.world == "mujoco":  # the MuJoCo "hardware" world (issue 10)
+        from mowerlib.world.mujoco.evaluate import evaluate_cli
+
+        return evaluate_cli(args)
     import dataclasses
 
     from mowerlib.control import ControlConfig
@@ -312,6 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(func=_cmd_train)
 
     ev = sub.add_parser("evaluate", help="docking trials: Table I, Fig. 6")
+    ev.add_argument("--world", choices=["kinematic", "mujoco"], default="kinematic",
+                    help="kinematic simulator, or MuJoCo physics and rendering")
+    ev.add_argument("--bumps-m", dest="bumps_m", type=float, default=0.0,
+                    help="--world mujoco: peak height of the ground's bumps (m); 0: flat")
     ev.add_argument("--agent", help="agent checkpoint (for --controller ddqn)")
     ev.add_argument("--controller", choices=["ddqn", "p-controller"], default="ddqn")
     ev.add_argument("--detector", default=None, help="detector weights: puts it in the loop")

@@ -123,16 +123,28 @@ class MujocoMower:
         self._physics(round(seconds / self.model.opt.timestep))
 
     def _physics(self, steps: int) -> None:
-        """`steps` physics steps, the motor drivers' PI speed loops updated at each."""
+        """`steps` physics steps, the motor drivers' PI speed loops updated at each (on
+        Python floats: numpy's per-call overhead on two numbers is most of a step's cost)."""
         model, data, step = self.model, self.data, self.mujoco.mj_step
-        dt = model.opt.timestep
+        dt, kp, ki, limit = float(model.opt.timestep), self.kp, self.ki, self.torque
+        qvel, ctrl = data.qvel, data.ctrl
+        (dof_l, dof_r), (target_l, target_r) = self.wheel_dofs.tolist(), self.target.tolist()
+        integral_l, integral_r = self.integral.tolist()
         for _ in range(steps):
-            error = self.target - data.qvel[self.wheel_dofs]  # (2,) rad/s
-            torque = self.kp * error + self.ki * self.integral
-            free = np.abs(torque) < self.torque  # anti-windup: integrate only when unsaturated
-            self.integral[free] += error[free] * dt
-            data.ctrl[:] = np.clip(torque, -self.torque, self.torque)
+            error_l, error_r = target_l - qvel[dof_l], target_r - qvel[dof_r]  # rad/s
+            torque_l = kp * error_l + ki * integral_l
+            torque_r = kp * error_r + ki * integral_r
+            if -limit < torque_l < limit:  # anti-windup: integrate only when unsaturated
+                integral_l += error_l * dt
+            else:
+                torque_l = limit if torque_l > 0 else -limit
+            if -limit < torque_r < limit:
+                integral_r += error_r * dt
+            else:
+                torque_r = limit if torque_r > 0 else -limit
+            ctrl[0], ctrl[1] = torque_l, torque_r
             step(model, data)
+        self.integral = np.array([integral_l, integral_r], dtype=float)
         self.mujoco.mj_forward(model, data)
 
     def apply(self, v: float, omega: float) -> tuple[float, float, float]:

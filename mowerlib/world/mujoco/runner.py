@@ -1,0 +1,126 @@
+"""The `"mujoco"` runner: the trials of a protocol in the MuJoCo world, through the same
+closed loop as the `"loop"` runner (`run_closed_loop(loop, plant, sensor)`), with
+`MujocoMower` as the plant and `MujocoCamera` (the detector in the loop) or the installed
+camera's perfect readings as the sensor.
+
+Importing this module registers the runner in `mowerlib.evaluate.runners.RUNNERS`, so
+`run_protocol(..., runner="mujoco", setup=MujocoSetup(...))` and `mowerlib evaluate
+--world mujoco` reach it like any other runner.
+
+What the world takes from the reality model: the camera's mounting error (drawn once per
+run, as for the "loop" runner) and the sensor noise on the frames. What it does not: gain
+error, velocity and heading-rate noise, the deadband and the latency are the kinematic
+plant's stand-ins for what MuJoCo's physics and `MujocoWorldConfig.command_latency_steps`
+model here. Only the in-process transport runs in this world (see the README).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mowerlib.control import ControlLoop, run_closed_loop
+from mowerlib.evaluate.metrics import TrialResult
+from mowerlib.evaluate.runners import MOUNTING_SEED, RUNNERS, LoopSetup
+from mowerlib.geometry import Geometry
+from mowerlib.reality import mounted_camera
+from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
+from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig
+from mowerlib.world.mujoco.model import build_model
+from mowerlib.world.mujoco.plant import MujocoMower
+
+__all__ = ["MujocoSetup", "run_mujoco", "describe_mujoco"]
+
+_LOOP_ENDS = {"observed_y": "docked", "markers_lost": "failed", "max_steps": "time_limit"}
+
+
+@dataclass(frozen=True)
+class MujocoSetup(LoopSetup):
+    """A `LoopSetup` (detector, reality for the camera, control) in the MuJoCo world, with
+    the world's physics and look; the setup the `"mujoco"` runner takes."""
+
+    world: MujocoWorldConfig = field(default_factory=MujocoWorldConfig)
+    scene: SceneConfig = field(default_factory=SceneConfig)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.transport != "inproc":
+            raise ValueError(
+                f"the MuJoCo world runs in process only, got transport {self.transport!r}; "
+                "over MQTT the mower node would have to host the MuJoCo plant (see the README)"
+            )
+
+
+class _PolicyFunction:
+    """A bare policy function (observation → action index) as the loop's policy object."""
+
+    def __init__(self, fn) -> None:
+        self.act = fn
+
+
+def run_mujoco(
+    policy: Any, trials, docking, max_steps: int, setup: MujocoSetup | LoopSetup | None = None,
+    run_seed: int = 0,
+) -> list[TrialResult]:  # fmt: skip
+    """Every trial in the MuJoCo world; the final pose is where the mower comes to rest."""
+    if not isinstance(setup, MujocoSetup):  # a plain LoopSetup: the default world
+        fields = {f.name: getattr(setup, f.name) for f in dataclasses.fields(LoopSetup)}
+        setup = MujocoSetup(**fields) if setup is not None else MujocoSetup()
+    if not hasattr(policy, "act"):
+        policy = _PolicyFunction(policy)
+    loop_setup = setup
+    detector = loop_setup.detector
+    if isinstance(detector, str | os.PathLike):
+        from mowerlib.detect.infer import MarkerDetector
+
+        detector = MarkerDetector.load(detector)
+    reality = loop_setup.reality
+    installed = getattr(loop_setup, "install", None)
+    if installed is None:  # the camera as installed: nominal + a mounting error per run
+        installed = mounted_camera(
+            docking.geometry, reality, np.random.default_rng([run_seed, MOUNTING_SEED])
+        )
+    scene = build_model(installed, setup.world, setup.scene)
+    camera = StationCamera(scene) if detector is not None else None
+    control = dataclasses.replace(loop_setup.control, max_steps=max_steps, dt_s=docking.dt_s)
+    geometry = Geometry(docking.geometry)  # what the software assumes
+    target_y = float(geometry.target_pose[1])
+    results = []
+    try:
+        for t in trials:
+            start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
+            loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+            mower = MujocoMower(start, scene)
+            if camera is not None:
+                sensor = MujocoCamera(camera, mower, reality.image_noise_sigma, seed=t.seed)
+            else:
+                from mowerlib.sim.sensors import TruthReader
+
+                sensor = TruthReader(installed, reality, seed=t.seed)
+            out = run_closed_loop(loop, mower, sensor)
+            x, y, th = out.final_pose
+            moves = out.steps - 1  # frames seen, less the last one that decided the stop
+            end = _LOOP_ENDS.get(out.reason, out.reason)
+            results.append(TrialResult(t, x, y, math.degrees(th), moves, end, target_y))
+    finally:
+        if camera is not None:
+            camera.close()
+    return results
+
+
+def describe_mujoco(setup: MujocoSetup) -> dict:
+    """A JSON-ready description of the world (for summary.json)."""
+    return {
+        "world": "mujoco",
+        "physics": dataclasses.asdict(setup.world),
+        "scene": dataclasses.asdict(setup.scene),
+        "from_reality": ["camera mounting error", "image_noise_sigma"],
+    }
+
+
+RUNNERS["mujoco"] = run_mujoco

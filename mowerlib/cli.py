@@ -164,9 +164,20 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from mowerlib.reality import load_reality
 
     reality = load_reality(args.reality)
-    closed_loop = args.detector is not None or args.reality != "ideal" or args.transport != "inproc"
+    closed_loop = args.detector is not None or args.reality != "ideal"
     closed_loop = closed_loop or args.controller != "ddqn" or args.loop
     closed_loop = closed_loop or args.install is not None or args.camera_file is not None
+    if args.transport != "inproc" and not closed_loop:
+        raise ValueError(f"--transport {args.transport} carries the closed loop; the training "
+                         "env (perfect readings, no reality model) has no transport: add "
+                         "--loop (the closed loop with perfect readings and the ideal "
+                         "reality), --reality or --detector")  # fmt: skip
+    runner = ("training env, perfect readings" if not closed_loop else
+              f"closed loop, {'detector ' + args.detector if args.detector else 'perfect readings'}"
+              f", reality {args.reality}, transport {args.transport}")  # fmt: skip
+    if args.behaviour == "dock":
+        runner = "docking behaviour around the " + runner.replace("training env", "closed loop")
+    print(f"evaluate: {runner}", flush=True)
     setup = None
     if closed_loop:
         from mowerlib.control.calibration import apply_install, load_camera_file

@@ -20,3 +20,24 @@ def test_bad_arguments_are_rejected(tmp_path, capsys):
     assert "--scale must be > 0, got -1" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["frobnicate"])
+
+
+def test_evaluate_says_which_runner_and_refuses_a_transport_without_the_loop(tmp_path):
+    import subprocess
+    import sys
+
+    from mowerlib.results import PROJECT_ROOT
+
+    agent = str(PROJECT_ROOT / "results" / "agent.pt")
+    base = [sys.executable, "-m", "mowerlib.cli", "evaluate", "--agent", agent, "--protocol",
+            "random", "--n", "2", "--out", str(tmp_path / "e")]  # fmt: skip
+    run = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.splitlines()[0] == (
+        "evaluate: training env, perfect readings")
+    run = subprocess.run([*base, "--reality", "default"], capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
+    assert run.stdout.splitlines()[0] == ("evaluate: closed loop, perfect readings, reality "
+                                          "default, transport inproc")
+    run = subprocess.run([*base, "--transport", "mqtt"], capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
+    assert run.returncode == 2 and "--transport mqtt carries the closed loop" in run.stderr

@@ -31,6 +31,8 @@ def test_notebook_is_committed_clean_and_follows_the_skeleton(path):
     nb = nbformat.read(path, as_version=4)
     code_cells = [c for c in nb.cells if c.cell_type == "code"]
     assert nb.cells[0].cell_type == "markdown" and nb.cells[0].source.startswith("# ")
+    for cell in nb.cells:  # a literal backslash-n renders as text in JupyterLab
+        assert cell.cell_type != "markdown" or "\\n" not in cell.source, cell.source[:80]
     for cell in code_cells:
         assert cell.outputs == [] and cell.execution_count is None, "commit without outputs"
         tree = ast.parse(cell.source)

@@ -32,6 +32,14 @@ system-deps:
 		else \
 			echo "mosquitto is missing: run 'sudo apt-get install mosquitto mosquitto-clients'" >&2; exit 1; \
 		fi; }
+	@# the TLS tests make a CA with openssl; the sweep tests put Ray in a loopback-only
+	@# network namespace (unshare from util-linux, ip from iproute2)
+	@{ command -v openssl && command -v unshare && command -v ip; } >/dev/null 2>&1 || { \
+		if [ "$$(id -u)" = 0 ]; then \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openssl util-linux iproute2; \
+		else \
+			echo "openssl, unshare or ip is missing: run 'sudo apt-get install openssl util-linux iproute2'" >&2; exit 1; \
+		fi; }
 	@# headless MuJoCo rendering (MUJOCO_GL=egl): glvnd's EGL and OpenGL, Mesa's EGL vendor
 	@# library and its software rasteriser (swrast/llvmpipe); Debian 12 package names
 	@{ ldconfig -p | grep -q libEGL_mesa.so.0 && ldconfig -p | grep -q libOpenGL.so.0 && \

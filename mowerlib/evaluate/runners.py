@@ -166,7 +166,12 @@ def _lockstep_rig(setup: LoopSetup):
         return contextlib.nullcontext()
     from mowerlib.mqtt.lockstep import LockstepRig
 
-    return LockstepRig.for_broker(setup.broker) if setup.broker else LockstepRig()
+    if not setup.broker:
+        return LockstepRig()
+    from mowerlib.mqtt.transport import read_password
+
+    # the controller's password of an external broker: $MOWERLIB_MQTT_PASSWORD
+    return LockstepRig.for_broker(setup.broker, read_password(None, None))
 
 
 def _run_loop(

@@ -560,3 +560,26 @@ def test_rig_against_an_external_broker_and_a_node_in_another_process(broker, tm
                            make_simulated_mower(pose, reality, seed),
                            truth=TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
     assert far.final_pose == near.final_pose and far.trajectory == near.trajectory
+
+
+def test_evaluate_over_an_external_broker_takes_the_password_from_the_environment(broker,
+                                                                                  tmp_path):
+    node = MowerNode(broker.endpoint("mower", "sim"),
+                     MowerNodeConfig(mower_id="sim", mode="lockstep", watchdog_s=5.0,
+                                     max_age_s=2.0)).start()  # fmt: skip
+    env = {**os.environ, "MOWERLIB_MQTT_PASSWORD": broker.password("controller", "sim")}
+    from mowerlib.results import PROJECT_ROOT
+
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "mowerlib.cli", "evaluate", "--agent",
+             str(PROJECT_ROOT / "results" / "agent.pt"), "--transport", "mqtt", "--broker",
+             broker.address, "--loop", "--protocol", "random", "--n", "2", "--out",
+             str(tmp_path / "e")], env=env, capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+    finally:
+        node.close()
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "transport mqtt" in run.stdout.splitlines()[0]
+    assert json.loads((tmp_path / "e" / "summary.json").read_text())["n_trials"] == 2
+    assert node.accepted > 10  # the trials' commands went through this node

@@ -30,6 +30,23 @@ def _clip_reading_scalar(reading: tuple) -> tuple:
     return tuple(-1.0 if r < -1.0 else 1.0 if r > 1.0 else r for r in reading)
 
 
+def _box_centers_scalar(boxes: tuple) -> tuple:
+    """((u_min1, u_min2), (v_min1, v_min2), (u_max1, u_max2), (v_max1, v_max2)) → (u1, v1,
+    u2, v2), clipped to [−1, 1]."""
+    (umin1, umin2), (vmin1, vmin2), (umax1, umax2), (vmax1, vmax2) = boxes
+    return _clip_reading_scalar(
+        ((umin1 + umax1) * 0.5, (vmin1 + vmax1) * 0.5, (umin2 + umax2) * 0.5, (vmin2 + vmax2) * 0.5)
+    )
+
+
+def _box_centers_array(boxes: np.ndarray) -> np.ndarray:
+    """The same for boxes (4, 2, N) → readings (4, N): one sum over the (u, v) pairs, then
+    rows u1, v1, u2, v2 (fewer, larger numpy ops: the vector env's hot path)."""
+    centers = (boxes[:2] + boxes[2:]) * 0.5  # (u|v, marker, N)
+    rows = centers.transpose(1, 0, 2).reshape(4, boxes.shape[-1])  # (marker·uv, N)
+    return np.clip(rows, -1.0, 1.0, out=rows)
+
+
 ARRAY = SimpleNamespace(
     sin=np.sin,
     cos=np.cos,
@@ -38,7 +55,7 @@ ARRAY = SimpleNamespace(
     min4=lambda a, b, c, d: np.minimum(np.minimum(a, b), np.minimum(c, d)),
     max4=lambda a, b, c, d: np.maximum(np.maximum(a, b), np.maximum(c, d)),
     logical_not=np.logical_not,
-    clip_reading=lambda rows: np.clip(np.stack(rows), -1.0, 1.0),  # (4, N)
+    box_centers=_box_centers_array,
 )
 SCALAR = SimpleNamespace(
     sin=math.sin,
@@ -49,4 +66,5 @@ SCALAR = SimpleNamespace(
     max4=max,
     logical_not=operator.not_,
     clip_reading=_clip_reading_scalar,  # a tuple of 4 floats
+    box_centers=_box_centers_scalar,
 )

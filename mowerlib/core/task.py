@@ -53,13 +53,7 @@ def readings_from_boxes(boxes, ops: SimpleNamespace = ARRAY) -> tuple[tuple, Any
     in_view = (ops.min4(umin1, umin2, vmin1, vmin2) >= -1.0) & (
         ops.max4(umax1, umax2, vmax1, vmax2) <= 1.0
     )
-    centers = (
-        (umin1 + umax1) * 0.5,
-        (vmin1 + vmax1) * 0.5,
-        (umin2 + umax2) * 0.5,
-        (vmin2 + vmax2) * 0.5,
-    )
-    return ops.clip_reading(centers), in_view
+    return ops.box_centers(boxes), in_view
 
 
 def step_end(x, y, theta, in_view, config, target_y: float, ops: SimpleNamespace = ARRAY):

@@ -41,3 +41,14 @@ def test_evaluate_says_which_runner_and_refuses_a_transport_without_the_loop(tmp
     run = subprocess.run([*base, "--transport", "mqtt"], capture_output=True, text=True,
                          timeout=300)  # fmt: skip
     assert run.returncode == 2 and "--transport mqtt carries the closed loop" in run.stderr
+
+
+def test_train_takes_a_phase_budget_and_records_it(tmp_path):
+    from mowerlib.agent import Policy
+
+    out = tmp_path / "agent.pt"
+    args = ["train", "--out", str(out), "--phase-env-steps", "64", "--num-envs", "8", "--quiet"]
+    assert main(args) == 0
+    policy = Policy.load(out)
+    assert [p["env_steps"] for p in policy.training_summary["phases"]] == [64] * 4
+    assert policy.training_config["num_envs"] == 8 and policy.training_config["seed"] == 0

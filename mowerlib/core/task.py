@@ -24,6 +24,7 @@ __all__ = [
     "EndKind",
     "readings_from_boxes",
     "step_end",
+    "CurriculumPhaseMixin",
 ]
 
 READING_SIZE = 4  # (u1, v1, u2, v2): the two markers' normalized box centers
@@ -73,3 +74,28 @@ def step_end(x, y, theta, in_view, config, target_y: float, ops: SimpleNamespace
     failed = failures["marker_out_of_view"] | failures["left_workspace_x"]
     failed = (failed | failures["left_workspace_y"] | failures["turned_away"]) & (y < target_y)
     return docked * EndKind.DOCKED + failed * EndKind.FAILED, failures
+
+
+class CurriculumPhaseMixin:
+    """The curriculum phase of a docking env (single or vector) and its reset options."""
+
+    config: Any  # a DockingConfig
+
+    @property
+    def curriculum_phase(self) -> int:
+        return self._curriculum_phase
+
+    @curriculum_phase.setter
+    def curriculum_phase(self, phase: int) -> None:
+        self._phase_params = self.config.reward.phase(phase)
+        self._curriculum_phase = int(phase)
+
+    def _apply_reset_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
+        """Check the reset options (`pose`, `phase`), set the phase; return the options."""
+        options = options or {}
+        unknown = set(options) - {"pose", "phase"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
+        if "phase" in options:
+            self.curriculum_phase = options["phase"]
+        return options

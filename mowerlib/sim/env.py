@@ -15,6 +15,7 @@ from mowerlib.core import (
     OBSERVATION_SIZE,
     READING_SIZE,
     SCALAR,
+    CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
     readings_from_boxes,
@@ -37,31 +38,6 @@ OBSERVATION_SOURCES = ("geometry", "image")
 
 MarkerReader = Callable[[np.ndarray], Sequence[float]]
 """image (H, W, 3) uint8 → (u1, v1, u2, v2), NaN for a marker that was not found."""
-
-
-class CurriculumPhaseMixin:
-    """The curriculum phase of a docking env (single or vector) and its reset options."""
-
-    config: DockingConfig
-
-    @property
-    def curriculum_phase(self) -> int:
-        return self._curriculum_phase
-
-    @curriculum_phase.setter
-    def curriculum_phase(self, phase: int) -> None:
-        self._phase_params = self.config.reward.phase(phase)
-        self._curriculum_phase = int(phase)
-
-    def _apply_reset_options(self, options: dict[str, Any] | None) -> dict[str, Any]:
-        """Check the reset options (`pose`, `phase`), set the phase; return the options."""
-        options = options or {}
-        unknown = set(options) - {"pose", "phase"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
-        if "phase" in options:
-            self.curriculum_phase = options["phase"]
-        return options
 
 
 class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):

@@ -25,6 +25,7 @@ from mowerlib.core import (
     MAX_EPISODE_STEPS,
     OBSERVATION_SIZE,
     READING_SIZE,
+    CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
     readings_from_boxes,
@@ -33,7 +34,7 @@ from mowerlib.core import (
 )
 from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.geometry import Geometry
-from mowerlib.sim.env import CurriculumPhaseMixin, check_pose_option
+from mowerlib.sim.env import check_pose_option
 
 __all__ = ["MowerDockingVectorEnv"]
 

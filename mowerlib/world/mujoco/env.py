@@ -23,6 +23,7 @@ from mowerlib.core import (  # noqa: E402
     HISTORY_LENGTH,
     OBSERVATION_SIZE,
     SCALAR,
+    CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
     readings_from_boxes,
@@ -40,7 +41,7 @@ ENV_ID = "mowerlib/MowerDockingMujoco-v0"
 OBSERVATION_SOURCES = ("geometry", "segmentation")
 
 
-class MowerDockingMujocoEnv(MujocoEnv):
+class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
     """
     ## Description
 
@@ -162,22 +163,8 @@ class MowerDockingMujocoEnv(MujocoEnv):
         self.mower._physics(n_frames)
 
     # ------------------------------------------------------------------ the task
-    @property
-    def curriculum_phase(self) -> int:
-        return self._curriculum_phase
-
-    @curriculum_phase.setter
-    def curriculum_phase(self, phase: int) -> None:
-        self._phase_params = self.config.reward.phase(phase)
-        self._curriculum_phase = int(phase)
-
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        options = options or {}
-        unknown = set(options) - {"pose", "phase"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'pose', 'phase'")
-        if "phase" in options:
-            self.curriculum_phase = options["phase"]
+        options = self._apply_reset_options(options)
         self._options = options
         return super().reset(seed=seed, options=options)
 

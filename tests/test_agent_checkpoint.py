@@ -151,3 +151,22 @@ def test_training_config_with_defaults_round_trips(tmp_path):
     assert cfg["phase_thresholds"] == [-260.0, -130.0, -150.0, None]
     assert cfg["dqn"]["gamma"] == 0.99 and cfg["perturbation"]["noise_px"] == 0.4
     assert cfg["start_theta_deg"] == [-40.0, 40.0]
+
+
+def test_two_trainings_with_one_seed_give_the_same_checkpoint_bytes(tmp_path):
+    """A short budget, twice, one seed: the same agent file byte for byte (no wall clock in
+    the checkpoint, no temporary file name inside the archive), and the same episode log."""
+    import hashlib
+    import subprocess
+    import sys
+
+    digests = []
+    for run in ("a", "b"):
+        out = tmp_path / run / "agent.pt"
+        done = subprocess.run([sys.executable, "-m", "mowerlib.cli", "train", "--out", str(out),
+                               "--seed", "3", "--phase-env-steps", "4096", "--num-envs", "64",
+                               "--quiet"], capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr[-2000:]
+        digests.append([hashlib.sha256(p.read_bytes()).hexdigest()
+                        for p in (out, out.with_name("agent.pt.episodes.csv"))])  # fmt: skip
+    assert digests[0] == digests[1]

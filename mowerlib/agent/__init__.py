@@ -44,6 +44,18 @@ __all__ = [
 ]
 
 
+_TIMING = ("wall_s", "env_steps_per_s", "updates_per_s")
+
+
+def _without_timing(summary: dict) -> dict:
+    """The run's figures without its wall clock, for the checkpoint: the same seed gives the
+    same bytes (the timings are in `TrainResult.summary()` and the log)."""
+    out = {k: v for k, v in summary.items() if k not in _TIMING}
+    out["phases"] = [{k: v for k, v in p.items() if k not in _TIMING}
+                     for p in summary.get("phases", [])]  # fmt: skip
+    return out
+
+
 @dataclass
 class TrainResult:
     """What `train` wrote, and the run's figures."""
@@ -87,7 +99,7 @@ def train(
         result.agent.online,
         result.docking_config,
         training_config=cfg,
-        training_summary=result.summary(),
+        training_summary=_without_timing(result.summary()),
     )
     policy.save(out)
     if fig_path is not None:

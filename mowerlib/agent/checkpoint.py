@@ -16,6 +16,7 @@ observation size, that they match: a mismatched agent would otherwise pick wrong
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import warnings
 from pathlib import Path
@@ -169,7 +170,8 @@ class Policy:
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the checkpoint atomically (tmp file + os.replace)."""
+        """Write the checkpoint atomically (tmp file + os.replace); the same network and
+        run give the same bytes (`torch_bytes`)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -183,7 +185,7 @@ class Policy:
             "training_config": _plain(self.training_config),
             "training_summary": _plain(self.training_summary),
         }
-        return write_atomic(path, lambda tmp: torch.save(payload, tmp))
+        return write_atomic(path, lambda tmp: Path(tmp).write_bytes(torch_bytes(payload)))
 
     @classmethod
     def load(
@@ -280,3 +282,11 @@ class Policy:
             if tmp.exists():
                 tmp.unlink()
         return path
+
+
+def torch_bytes(obj) -> bytes:
+    """`torch.save` into memory: the zip's inner folder is always "archive", where saving
+    to a file names it after the file (a temporary name makes every save's bytes differ)."""
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return buffer.getvalue()

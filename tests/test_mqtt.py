@@ -422,7 +422,7 @@ def test_an_exception_in_a_callback_does_not_end_the_network_thread(broker):
     with node, ControllerClient(broker.endpoint("controller", "flaky"), "flaky") as ctl:
         assert wait_until(lambda: node.sessions.current == ctl.session)
         ctl.send(0.1, 0.0)
-        assert wait_until(lambda: node.callback_errors)
+        assert wait_until(lambda: node.callback_errors)  # appended after the stop and count
         assert isinstance(node.callback_errors[0], OSError) and node.stop_reason == "drive_error"
         assert node.accepted == 0 and node.rejected["drive_error"] == 1  # the drive refused
         ctl.send(0.1, 0.0)  # the same paho thread still serves the next message

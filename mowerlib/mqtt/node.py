@@ -217,10 +217,10 @@ class MowerNode:
         try:
             self.drive.set_velocity(ok.v, ok.omega)
         except Exception as exc:  # the motors refused: stopped, counted, logged; carry on
-            self.rejected["drive_error"] += 1
-            self.callback_errors.append(exc)
-            log.exception("mower %s: the drive raised on seq %d", self.config.mower_id, cmd.seq)
             self._stop("drive_error", force=True)
+            self.rejected["drive_error"] += 1
+            log.exception("mower %s: the drive raised on seq %d", self.config.mower_id, cmd.seq)
+            self.callback_errors.append(exc)
             return
         # counted only once the drive took it
         self.accepted += 1

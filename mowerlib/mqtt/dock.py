@@ -143,18 +143,14 @@ def main_dock(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")  # fmt: skip
     if not args.rate > 0:
         raise ValueError(f"--rate must be > 0 Hz, got {args.rate}")
-    if args.serve:
-        return _with_controller(args, serve)
+    return _with_controller(args, serve if args.serve else approach)
+
+
+def approach(args: argparse.Namespace, controller: ControllerClient,
+             stop: threading.Event) -> int:  # fmt: skip
+    """One approach: the loop on the camera's frames until it stops the mower."""
     loop, size = _build_loop(args)
     camera = _camera(args, size)
-    host, port = parse_broker(args.broker)
-    endpoint = MqttEndpoint(host, port, args.user or f"controller-{args.id}",
-                            read_password(args.password, args.password_file),
-                            tls_from_args(args))  # fmt: skip
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: stop.set())
     ended = {"reason": "interrupted"}
 
     def next_command(tick: Tick):
@@ -171,12 +167,9 @@ def main_dock(args: argparse.Namespace) -> int:
             return None
         return decision.v, decision.omega
 
-    controller = ControllerClient(endpoint, args.id, period_s=1.0 / args.rate)
     try:
-        controller.connect(wait_s=10.0)
         controller.run(next_command, stop)
     finally:
-        controller.close()  # zero velocity, then offline
         getattr(camera, "close", lambda: None)()
     print(f"dock: stopped after {loop.steps} frames ({ended['reason']}); sent "
           f"{controller.sent} commands, dropped {controller.dropped}; missed detections "

@@ -110,3 +110,20 @@ def test_calibrate_command_renders_an_install_and_writes_the_file(tmp_path):
     camera = load_camera_file(out)
     assert camera.camera_height_m == pytest.approx(0.83, abs=0.01)
     assert camera.camera_pitch_deg == pytest.approx(21.0, abs=0.3)
+
+
+def test_dock_takes_a_camera_file(tmp_path):
+    import argparse
+
+    from mowerlib.mqtt.dock import _build_loop, add_dock_arguments
+
+    path = calibrate_camera(readings_at_marked_poses(INSTALL, frames=1)).save(tmp_path / "c.json")
+    parser = argparse.ArgumentParser()
+    add_dock_arguments(parser)
+    base = ["--camera", "0", "--broker", "127.0.0.1:1", "--detector", "color", "--agent",
+            "p-controller"]  # fmt: skip
+    loop, _ = _build_loop(parser.parse_args([*base, "--camera-file", str(path)]))
+    assert loop.geometry.config.camera_height_m == pytest.approx(0.85)
+    assert loop.policy_geometry.config == NOMINAL  # the training camera, for re-projection
+    plain, _ = _build_loop(parser.parse_args(base))
+    assert plain.policy_geometry is None and plain.geometry.config == NOMINAL

@@ -60,6 +60,9 @@ def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=5.0, help="commands per second (5 Hz)")
     parser.add_argument("--max-steps", type=int, default=300, help="frames before giving up")
     parser.add_argument("--stop-rule", choices=("predictive", "paper"), default="predictive")
+    parser.add_argument("--camera-file", default=None,
+                        help="the installed camera, from `mowerlib calibrate` (default: the "
+                             "camera the agent was trained with)")
     parser.add_argument("--serve", action="store_true",
                         help="wait for the mower's dock requests and run the docking "
                              "behaviour for each (feedback and result over MQTT)")
@@ -98,7 +101,14 @@ def _build_loop(args: argparse.Namespace):
         geometry = policy.docking_config.geometry
     config = ControlConfig(max_steps=args.max_steps, stop_rule=args.stop_rule,
                            dt_s=1.0 / args.rate)  # fmt: skip
-    return ControlLoop(policy, actions, geometry, reader=reader, config=config), size
+    if args.camera_file is None:
+        return ControlLoop(policy, actions, geometry, reader=reader, config=config), size
+    from mowerlib.control.calibration import load_camera_file
+
+    # the pose from the calibrated camera, the policy's readings re-projected into its own
+    calibrated = load_camera_file(args.camera_file, geometry)
+    return ControlLoop(policy, actions, calibrated, reader=reader, config=config,
+                       policy_geometry=geometry), size  # fmt: skip
 
 
 def _camera(args: argparse.Namespace, size):

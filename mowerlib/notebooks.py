@@ -42,6 +42,7 @@ NOTEBOOKS: tuple[NotebookSpec, ...] = (
         {
             "PROTOCOL": "random",
             "N_TRIALS": 3,
+            "DOCK_TRIALS": 3,
             "SWEEP_TRIALS": 3,
             "SWEEP_LEVELS": {
                 "reading noise": [0, 2],

@@ -137,6 +137,11 @@ def test_notebook_03_hardware_evaluation(executed):
     }
     assert set(record["robustness"]) == {"reading noise", "dropped detections", "latency",
                                          "slip", "camera mounting"}  # fmt: skip
+    dock = record["docking"]  # the docking behaviour's trials, their own file per trial
+    assert dock["n_trials"] == 3 and 0.0 <= dock["charging_rate_first"] <= dock["charging_rate"]
+    rows = (out / "evaluation" / "ddqn_dock_behaviour" / "docking.csv").read_text().splitlines()
+    assert len(rows) == 4 and sum(r.split(",")[1] == "1" for r in rows[1:]) == round(
+        3 * dock["charging_rate"])
     for entry in record["robustness"].values():
         assert entry["controllers"] == ["DDQN", "P-controller"]
         assert all(len(entry[name]) == 2 for name in entry["controllers"])

@@ -42,7 +42,7 @@ def evaluate_in_mujoco(
     `wall_s` the trials' wall clock."""
     from mowerlib.evaluate import evaluate_agent, evaluate_policy
 
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     if controller == "ddqn":
         if agent is None:
             raise ValueError("an agent checkpoint is required for controller 'ddqn'")
@@ -61,12 +61,10 @@ def evaluate_in_mujoco(
     else:
         raise ValueError(f"controller must be 'ddqn' or 'p-controller', got {controller!r}")
     summary["wall_s"] = time.perf_counter() - start
+    summary["cpu_s"] = time.process_time() - cpu  # this process's, the renderer's threads too
     if out is not None:
-        world = {
-            **describe_mujoco(setup),
-            "wall_s": summary["wall_s"],
-            "n_trials": summary["n_trials"],
-        }
+        world = {**describe_mujoco(setup), "n_trials": summary["n_trials"],
+                 "wall_s": summary["wall_s"], "cpu_s": summary["cpu_s"]}  # fmt: skip
         (Path(out) / "world.json").write_text(json.dumps(world, indent=2) + "\n")
     return summary
 

@@ -1,29 +1,21 @@
 """The virtual mower node (`mowerlib mower`): plays the Raspberry Pi on the mower and the mower.
 
 It subscribes to `cmd`, `estop`, `estop/release`, `sim` and the controller's status,
-validates every message (`schema`, `commands`), applies accepted commands to a
-`MotorDriver` and publishes its state (with `charging`: the virtual station's contact, or a
-charger's report). Each fail-safe rule is a stop (v = ω = 0) with a reason:
+validates every message (`schema`, `commands`), drives a `MotorDriver` and publishes its
+state (with `charging`). Each fail-safe rule is a stop (v = ω = 0) with a reason:
+`watchdog` (no valid command for 0.5 s, on the node's own timer); `controller_offline`
+(its session went offline: a Last Will after a crash or a takeover, or a clean exit) and
+`session_changed`; `broker_lost`; `estop` (anything on `estop` latches, saved before the
+stop is published; only a valid, fresh, live `release` on `estop/release`, the operator's
+right, unlatches: `nodestate.EstopLatch`); `drive_error`; `handler_error` (a bug, counted
+as `internal_error`).
 
-- `watchdog`: no valid command for `watchdog_s` (0.5 s), on the node's own timer;
-- `controller_offline`: the controller's session went `offline` (its Last Will after a
-  crash or a takeover, or a clean exit); `session_changed`: another one was announced;
-- `broker_lost`: the connection to the broker dropped;
-- `estop`: any message on `estop` — a valid `stop`, and anything that fails validation, is
-  retained or is a `release` sent there (when in doubt, stop) — latches a stop, saved to
-  the state file before the stop is published (`nodestate.EstopLatch`); only a valid,
-  fresh, live `release` on `estop/release` (the operator's right) unlatches it. Commands
-  meanwhile are rejected as `estop_latched` and change nothing;
-- `drive_error`: the driver raised; `handler_error`: a handler raised (counted as
-  `internal_error`; on the estop topics the stop latches).
-
-It starts stopped and moves only on a fresh, valid, live command of the session in force.
-With a state file, a restarted node comes up latched if it was, and retires every session
-of its previous runs. Retained commands and sim messages are refused (`retained`); the
-velocity limits bound the command and what the virtual mower executes. Rejections are
-counted by reason (in every state message) and logged at most once a second per reason.
-Modes: `lockstep`, a simulation step and a state per accepted command (`lockstep`);
-`realtime`, physics and a state at 5 Hz on a drift-free timer.
+It starts stopped (latched, after a restart that was) and moves only on a fresh, valid,
+live command of the session in force; with a state file a restart retires every earlier
+session. Retained commands and sim messages are refused; the limits bound the command and
+what the virtual mower executes. Rejections are counted by reason (in every state) and
+logged at most once a second per reason. Modes: `lockstep`, a simulation step and a state
+per command (`lockstep`); `realtime`, physics and a state at 5 Hz on a drift-free timer.
 """
 
 from __future__ import annotations
@@ -99,6 +91,7 @@ class MowerNode:
         self.connected = threading.Event()
         self._halt = threading.Event()
         self._threads: list[threading.Thread] = []
+        self._subscription = -1  # the mid of the subscribe call of the last connect
         self.client = None
 
     estop = property(lambda self: self.latch.latched)  # the e-stop is latched
@@ -109,6 +102,7 @@ class MowerNode:
         self.client.on_connect = guarded(self._on_connect, "mower", self.callback_errors)
         self.client.on_disconnect = guarded(self._on_disconnect, "mower", self.callback_errors)
         self.client.on_message = guarded(self._on_message, "mower", self.callback_errors)
+        self.client.on_subscribe = guarded(self._on_subscribe, "mower", self.callback_errors)
         connect(self.client, self.endpoint)
         self._spawn(self._watchdog_loop, "watchdog")
         if self.config.mode == "realtime" and hasattr(self.drive, "advance"):
@@ -158,12 +152,19 @@ class MowerNode:
         t = self.topics
         # retainAsPublished: a retained command or estop is seen as retained, and refused
         live = [(t.cmd, 0), (t.estop, 1), (t.estop_release, 1), (t.sim, 1)]
-        client.subscribe([(topic, SubscribeOptions(qos=q, retainAsPublished=True))
-                          for topic, q in live] + [(t.status_controller, 1)])  # fmt: skip
-        client.publish(t.status_mower, self._status("online"), qos=1, retain=True)
-        log.info("mower %s: connected to %s:%s%s", self.config.mower_id, self.endpoint.host,
-                 self.endpoint.port, " (estop latched)" if self.estop else "")  # fmt: skip
-        self.connected.set()
+        self._subscription = client.subscribe(
+            [(topic, SubscribeOptions(qos=q, retainAsPublished=True)) for topic, q in live]
+            + [(t.status_controller, 1)])[1]  # fmt: skip
+
+    def _on_subscribe(self, client, userdata, mid, reason_codes, properties) -> None:
+        """Online (and `connected`) once the broker has the subscriptions: nothing sent to
+        this mower after it says so can miss it."""
+        if mid == self._subscription:
+            client.publish(self.topics.status_mower, self._status("online"), qos=1, retain=True)
+            log.info("mower %s: connected to %s:%s%s", self.config.mower_id,
+                     self.endpoint.host, self.endpoint.port,
+                     " (estop latched)" if self.estop else "")  # fmt: skip
+            self.connected.set()
 
     def _on_disconnect(self, client, userdata, flags, reason_code, properties) -> None:
         self.connected.clear()

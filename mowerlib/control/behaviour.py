@@ -182,8 +182,12 @@ class DockingBehaviour:
         return bool(self.charging(plant))
 
     def _reverse_to_staging(self, plant: Plant, sensor: Sensor) -> bool:
-        """Straight back (ω = 0) until the pose estimate reaches the staging Y."""
+        """Straight back (ω = 0) until the mower would come to rest at the staging Y: the
+        pose estimate less what the commands in flight (the loop's assumed latency) still
+        move it, within half a step."""
         loop, cfg = self.loop, self.config
+        step = cfg.reverse_speed_m_s * cfg.dt_s
+        lead = loop.config.assumed_latency_steps * step
         missed = 0
         for _ in range(cfg.periods(cfg.max_reverse_s)):
             pose = self._estimate(sensor.observe(plant.pose))
@@ -194,7 +198,7 @@ class DockingBehaviour:
                     return False
             else:
                 missed = 0
-                if pose[1] <= cfg.staging_y_m:
+                if pose[1] - lead <= cfg.staging_y_m + step / 2:
                     plant.stop()
                     return True
             plant.apply(-cfg.reverse_speed_m_s, 0.0)

@@ -53,6 +53,10 @@ NOTEBOOKS: tuple[NotebookSpec, ...] = (
             },
         },
     ),
+    NotebookSpec(
+        "04_mujoco_hardware.ipynb",
+        {"N_TEST_IMAGES": 12, "PROTOCOL": "random", "N_TRIALS": 2},
+    ),
 )
 
 

@@ -161,3 +161,21 @@ def test_notebook_03_hardware_evaluation(executed):
     assert record["success_rate"] == pytest.approx(trials["success"].mean())
     written = (main / "table1.md").read_text()
     assert written == table1_markdown(record["table1"], "ddqn_field_detector")
+
+
+@pytest.mark.notebook
+def test_notebook_04_mujoco_hardware(executed):
+    pytest.importorskip("mujoco")
+    record, out = executed("04_mujoco_hardware")
+    assert record["protocol"] == "random" and record["n_test_images"] == 12
+    assert set(record["transfer_gap"]) == {"field detector", "MuJoCo detector"}
+    mujoco_detector = record["transfer_gap"]["MuJoCo detector"]
+    assert mujoco_detector["map50"] > 0.5, record["transfer_gap"]
+    assert len(record["table1"]) == 3
+    for name, run in record["table1"].items():
+        assert run["n_trials"] == 2 and 0.0 <= run["success_rate"] <= 1.0, name
+    for folder in ("eval-flat", "eval-bumpy", "eval-p-controller"):
+        trials = out / "mujoco" / folder / "trials.csv"
+        assert len(trials.read_text().splitlines()) == 3, trials  # a header and 2 trials
+    for fig in record["figures"]:
+        assert (out / fig).stat().st_size > 10_000, fig

@@ -98,6 +98,8 @@ class MowerNode:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, wait_s: float | None = 5.0) -> MowerNode:
+        if self.client is not None:  # a second connection of this user would displace it
+            raise RuntimeError(f"mower node {self.config.mower_id} is already started")
         self.client = new_client(self.endpoint, (self.topics.status_mower, self._status("offline")))
         self.client.on_connect = guarded(self._on_connect, "mower", self.callback_errors)
         self.client.on_disconnect = guarded(self._on_disconnect, "mower", self.callback_errors)
@@ -136,10 +138,9 @@ class MowerNode:
             self.client = None
 
     def __enter__(self) -> MowerNode:
-        return self.start()
+        return self if self.client is not None else self.start()
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    __exit__ = lambda self, *exc: self.close()  # noqa: E731
 
     # ------------------------------------------------------------------ paho callbacks
     def _on_connect(self, client, userdata, flags, reason_code, properties) -> None:
@@ -157,8 +158,7 @@ class MowerNode:
             + [(t.status_controller, 1)])[1]  # fmt: skip
 
     def _on_subscribe(self, client, userdata, mid, reason_codes, properties) -> None:
-        """Online (and `connected`) once the broker has the subscriptions: nothing sent to
-        this mower after it says so can miss it."""
+        """Online (and `connected`) once the broker has the subscriptions."""
         if mid == self._subscription:
             client.publish(self.topics.status_mower, self._status("online"), qos=1, retain=True)
             log.info("mower %s: connected to %s:%s%s", self.config.mower_id,

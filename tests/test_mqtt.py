@@ -18,7 +18,7 @@ import paho.mqtt.client as mqtt
 import pytest
 
 from mowerlib.baselines import PController
-from mowerlib.control import ControlLoop, RenderedCamera, TruthReader, run_closed_loop
+from mowerlib.control import ControlLoop, run_closed_loop
 from mowerlib.geometry import GeometryConfig
 from mowerlib.mqtt import (
     ControllerClient,
@@ -33,6 +33,7 @@ from mowerlib.mqtt.drive import SimulatedDrive
 from mowerlib.mqtt.schema import parse_status
 from mowerlib.reality import REALITY_PRESETS, load_reality, mounted_camera
 from mowerlib.sim import ColorMarkerReader, DockingConfig
+from mowerlib.sim.sensors import RenderedCamera, TruthReader
 
 ACTIONS = DockingConfig().action_array
 IDEAL = REALITY_PRESETS["ideal"]
@@ -138,9 +139,9 @@ def test_lockstep_over_mqtt_is_the_in_process_run_bit_for_bit(broker):
                 truth = TruthReader(GeometryConfig(), reality, seed=i)
                 if runner == "inproc":
                     mower = make_simulated_mower(pose, reality, seed)
-                    runs.append(run_closed_loop(loop, mower, truth=truth))
+                    runs.append(run_closed_loop(loop, mower, truth))
                 else:
-                    runs.append(rig.run(loop, pose, reality, seed, truth=truth))
+                    runs.append(rig.run(loop, pose, reality, seed, truth))
             a, b = runs
             assert a.final_pose == b.final_pose  # exact, not approx
             assert a.trajectory == b.trajectory and len(a.trajectory) > 20
@@ -159,9 +160,9 @@ def test_lockstep_with_rendered_frames_matches_too(broker):
             camera = RenderedCamera("sim", cam_cfg, seed, reality.image_noise_sigma)
             if runner == "inproc":
                 runs.append(run_closed_loop(loop, make_simulated_mower(pose, reality, seed),
-                                            camera=camera))  # fmt: skip
+                                            camera))  # fmt: skip
             else:
-                runs.append(rig.run(loop, pose, reality, seed, camera=camera))
+                runs.append(rig.run(loop, pose, reality, seed, camera))
     assert runs[0].final_pose == runs[1].final_pose and runs[0].steps == runs[1].steps
 
 
@@ -552,13 +553,13 @@ def test_rig_against_an_external_broker_and_a_node_in_another_process(broker, tm
             status = lambda: rig.controller.mower_status  # noqa: E731
             assert wait_until(lambda: status() is not None and status().status == "online", 10)
             far = rig.run(ControlLoop(PController(ACTIONS), ACTIONS), pose, reality, seed,
-                          truth=TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
+                          TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
     finally:
         node.terminate()
         node.wait(10)
     near = run_closed_loop(ControlLoop(PController(ACTIONS), ACTIONS),
                            make_simulated_mower(pose, reality, seed),
-                           truth=TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
+                           TruthReader(GeometryConfig(), reality, seed))  # fmt: skip
     assert far.final_pose == near.final_pose and far.trajectory == near.trajectory
 
 

@@ -30,6 +30,7 @@ import threading
 import time
 from collections.abc import Callable
 
+from mowerlib.core.kinematics import CONTROL_PERIOD_S
 from mowerlib.mqtt import schema
 from mowerlib.mqtt.schema import Rejected, Topics
 from mowerlib.mqtt.transport import (
@@ -48,7 +49,7 @@ from mowerlib.mqtt.transport import (
 __all__ = ["ControllerClient", "CommandSource", "main_constant", "send_estop"]
 
 log = logging.getLogger(__name__)
-PERIOD_S = 0.2  # 5 Hz, the paper's command rate
+PERIOD_S = CONTROL_PERIOD_S  # 5 Hz, the paper's command rate
 
 CommandSource = Callable[[Tick], "tuple[float, float] | None"]
 

@@ -9,12 +9,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+from mowerlib.core.kinematics import CONTROL_PERIOD_S
+
 if TYPE_CHECKING:  # the simulator is imported only where a virtual mower is built
     from mowerlib.reality import RealityConfig, SimulatedMower
 
 __all__ = ["MotorDriver", "SimulatedDrive", "make_simulated_mower", "DT_S"]
 
-DT_S = 0.2  # the control period (5 Hz), as in the in-process runner
+DT_S = CONTROL_PERIOD_S  # the control period (5 Hz), as in the in-process runner
 
 
 @runtime_checkable

@@ -6,7 +6,7 @@
   second) of the plant driving, PI speed loops included, on flat and on 1 cm bumps;
 - with `--trials DIR...`: the wall clock of evaluation runs (their world.json).
 
-    MUJOCO_GL=egl .venv/bin/python benchmarks/mujoco.py --json results/mujoco/bench.json \
+    MUJOCO_GL=egl .venv/bin/python benchmarks/mujoco_world.py --json results/mujoco/bench.json \
         --trials results/mujoco/eval-flat results/mujoco/eval-bumpy results/mujoco/eval-p
 """
 

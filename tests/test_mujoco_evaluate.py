@@ -86,3 +86,24 @@ def test_a_plain_loop_setup_runs_the_default_world():
     results = RUNNERS["mujoco"](PController(docking.action_array), random_trials(0, 1), docking,
                                 300, LoopSetup(), 0)  # fmt: skip
     assert len(results) == 1 and results[0].end == "docked", results
+
+
+def test_an_installed_camera_off_nominal_is_the_camera_mujoco_renders():
+    """`install` places MuJoCo's camera; the software still assumes the nominal one, so a
+    camera 6 cm off to the side docks the mower off the axis (the MuJoCo detector reading
+    MuJoCo's frames)."""
+    from mowerlib.baselines import PController
+    from mowerlib.evaluate.protocols import paper90_trials
+    from mowerlib.geometry import GeometryConfig
+
+    docking = DockingConfig()
+    trial = [t for t in paper90_trials(0) if t.start_x_m == 0 and t.start_theta_deg == 0][:1]
+    finals = {}
+    for shift in (0.0, 0.06):
+        setup = MujocoSetup(install=GeometryConfig(camera_x_m=shift),
+                            detector=str(RESULTS / "detector-mujoco.pt"))  # fmt: skip
+        (result,) = RUNNERS["mujoco"](PController(docking.action_array), trial, docking, 300,
+                                      setup, 0)  # fmt: skip
+        assert result.end == "docked", result
+        finals[shift] = result.x_error_cm
+    assert abs(finals[0.06] - finals[0.0]) > 2.0, f"final X errors {finals} (cm)"

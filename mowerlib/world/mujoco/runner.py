@@ -22,13 +22,9 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from mowerlib.control import ControlLoop, run_closed_loop
 from mowerlib.evaluate.metrics import TrialResult
-from mowerlib.evaluate.runners import MOUNTING_SEED, RUNNERS, LoopSetup
-from mowerlib.geometry import Geometry
-from mowerlib.reality import mounted_camera
+from mowerlib.evaluate.runners import RUNNERS, LoopSetup, installed_camera
 from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig
 from mowerlib.world.mujoco.model import build_model
@@ -80,21 +76,19 @@ def run_mujoco(
 
         detector = MarkerDetector.load(detector)
     reality = loop_setup.reality
-    installed = getattr(loop_setup, "install", None)
-    if installed is None:  # the camera as installed: nominal + a mounting error per run
-        installed = mounted_camera(
-            docking.geometry, reality, np.random.default_rng([run_seed, MOUNTING_SEED])
-        )
+    # the camera as installed (nominal + a mounting error per run, or `install`), what the
+    # software estimates with (nominal, or a `camera` file) and the training camera
+    installed, geometry, training = installed_camera(loop_setup, docking.geometry, run_seed)
     scene = build_model(installed, setup.world, setup.scene)
     camera = StationCamera(scene) if detector is not None else None
     control = dataclasses.replace(loop_setup.control, max_steps=max_steps, dt_s=docking.dt_s)
-    geometry = Geometry(docking.geometry)  # what the software assumes
     target_y = float(geometry.target_pose[1])
     results = []
     try:
         for t in trials:
             start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-            loop = ControlLoop(policy, docking.action_array, geometry, detector, control)
+            loop = ControlLoop(policy, docking.action_array, geometry, detector, control,
+                               training)  # fmt: skip
             mower = MujocoMower(start, scene)
             if camera is not None:
                 sensor = MujocoCamera(camera, mower, reality.image_noise_sigma, seed=t.seed)

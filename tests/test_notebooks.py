@@ -99,11 +99,20 @@ def test_notebook_01_labeling_and_detector(executed):
         assert (out / record["weights"][style]).stat().st_size > 10_000
         losses = (out / f"detector-{style}-loss.csv").read_text().splitlines()
         assert len(losses) == 3  # header + 2 epochs
-    for name, m in record["metrics"].items():
-        assert 0.0 <= m["map50"] <= 1.0 and m["n_images"] == 40, name
-        assert m["n_markers_present"] + m["n_markers_absent"] == 80
-    for k in ("stop_button", "logo"):
-        assert 0.0 <= record["prelabel"][k]["proposed_rate"] <= 1.0
+    for m in record["metrics"].values():
+        assert m["n_images"] == 40 and m["n_markers_present"] + m["n_markers_absent"] == 80
+    # the recorded figures are the ones the written weights give on the written test set
+    from mowerlib.detect.infer import MarkerDetector
+    from mowerlib.detect.labels import load_split
+    from mowerlib.detect.metrics import evaluate_detector
+
+    again = evaluate_detector(MarkerDetector.load(out / record["weights"]["sim"]),
+                              load_split(record["datasets"]["sim_test"], "all"))  # fmt: skip
+    recorded = record["metrics"]["sim detector, sim test"]
+    assert again["map50"] == pytest.approx(recorded["map50"], abs=1e-9)
+    assert again["miss_rate"] == pytest.approx(recorded["miss_rate"], abs=1e-9)
+    for k in ("stop_button", "logo"):  # a box within 2 px was proposed first
+        assert record["prelabel"][k]["within_2px_rate"] <= record["prelabel"][k]["proposed_rate"]
     assert all(v["median_ms"] > 0 for v in record["inference_ms"].values())
     for fig in ("fig5_labelled_samples.png", "prelabel_review_sheet.png",
                 "detector_loss_curves.png", "detector_center_error_hist.png"):  # fmt: skip

@@ -103,7 +103,7 @@ def test_request_feedback_result_and_a_bad_request(broker):
         assert wait_until(lambda: len(watcher.results) == 2, 60)
         assert watcher.results[-1].request_id == rid2 and watcher.results[-1].success
         assert not ctl.last_state.charging and node.drive.pose[1] < 0.5
-        assert service.results == watcher.results
+        assert wait_until(lambda: service.results == watcher.results)
     finally:
         stop.set()
         server.join(10)

@@ -131,8 +131,8 @@ class DockingService:
         r = self.run_behaviour(request.action, plant, feedback, should_abort)
         result = schema.DockResult(request.request_id, r.success, r.error_code, r.retries,
                                    r.elapsed_s, r.detail[:200], time.time())  # fmt: skip
+        self.results.append(result)  # recorded before anyone can see it published
         self._publish(t.dock_result, result)
-        self.results.append(result)
         log.info("dock: request %s ended %s after %d retries in %.1f s", request.request_id,
                  r.error_code, r.retries, r.elapsed_s)  # fmt: skip
         return result

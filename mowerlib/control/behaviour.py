@@ -86,7 +86,7 @@ class DockingResult:
 
 
 class _Aborted(Exception):
-    pass
+    """Raised inside a period when `should_abort()` says the other side went away."""
 
 
 class DockingBehaviour:

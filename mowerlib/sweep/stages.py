@@ -152,13 +152,11 @@ def run_task(stage: str, point: dict, params: dict, final_dir: str, inputs: dict
 
 
 def _node() -> str:
-    try:
-        import ray
+    """The Ray node running this task, or `local-<host>` outside Ray (`--sequential`)."""
+    import ray
 
-        if ray.is_initialized():
-            return ray.get_runtime_context().get_node_id()
-    except Exception:  # not in a Ray worker
-        pass
+    if ray.is_initialized():
+        return ray.get_runtime_context().get_node_id()
     return f"local-{socket.gethostname()}"
 
 

@@ -12,9 +12,13 @@ __all__ = [
     "table1_markdown",
     "table1_latex",
     "comparison_markdown",
+    "table1_frame",
+    "comparison_frame",
     "draw_fig6",
     "plot_robustness",
     "within_paper",
+    "new_figure",
+    "save_figure",
 ]
 
 PAPER_TABLE1 = {
@@ -81,19 +85,64 @@ def comparison_markdown(rows: Mapping[str, Mapping]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def draw_fig6(trials: Sequence[Mapping], path: str | Path, title: str = "") -> Path:
+def table1_frame(table: Mapping[str, Mapping[str, float]]):
+    """Table I as a pandas DataFrame: one row per error measure, ours beside the paper's
+    under each offset (columns: offset × {ours, paper}). A notebook renders it as HTML."""
+    import pandas as pd
+
+    columns = pd.MultiIndex.from_tuples([(name, who) for _, name in _COLUMNS
+                                         for who in ("ours", "paper")])  # fmt: skip
+    data = [[src[row][c] for c, _ in _COLUMNS for src in (table, PAPER_TABLE1)]
+            for row in _ROW_NAMES]  # fmt: skip
+    return pd.DataFrame(data, index=pd.Index(list(_ROW_NAMES.values()), name="Error measure"),
+                        columns=columns).round(3)
+
+
+def comparison_frame(rows: Mapping[str, Mapping]):
+    """`comparison_markdown` as a DataFrame: one row per setting (a row whose
+    success_rate is None, the paper's, shows none), success rate then max / MAE / RMSE."""
+    import pandas as pd
+
+    short = {"max_abs": "max", "mae": "MAE", "rmse": "RMSE"}
+    unit = {"x_cm": "X cm", "y_cm": "Y cm", "theta_deg": "θ°"}
+    records = {}
+    for name, summary in rows.items():
+        record = {"success": summary.get("success_rate")}
+        for row, label in short.items():
+            record.update({f"{label} {unit[c]}": summary["table1"][row][c] for c, _ in _COLUMNS})
+        records[name] = record
+    frame = pd.DataFrame.from_dict(records, orient="index").round(3)
+    frame.index.name = "setting"
+    return frame
+
+
+def new_figure(figsize: tuple[float, float], **kwargs):
+    """A matplotlib `Figure` outside the global figure list that needs no backend: the
+    library never touches the global backend (a notebook's inline one stays), and a returned
+    figure shows in Jupyter as the value of a cell, once."""
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=figsize, **kwargs)
+
+
+def save_figure(fig, path: str | Path | None, dpi: int):
+    """Write `fig` as an image at `path` (folders made) when a path is given; returns `fig`."""
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi)
+    return fig
+
+
+def draw_fig6(trials: Sequence[Mapping], path: str | Path | None = None, title: str = ""):
     """Fig. 6: start poses (left) and the magnified final poses with their offsets (right).
 
     `trials`: rows with start_x_m, start_y_m, start_theta_deg, final_x_m, final_y_m,
-    final_theta_deg (as in trials.csv).
+    final_theta_deg (as in trials.csv). Returns the `Figure`, written to `path` if given.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     rows = list(trials)
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 5.2), gridspec_kw={"width_ratios": [1, 1.25]})
+    fig = new_figure((11, 5.2), layout="tight")
+    ax0, ax1 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1, 1.25]})
     sx = np.array([float(r["start_x_m"]) for r in rows])
     sy = np.array([float(r["start_y_m"]) for r in rows])
     st = np.radians([float(r["start_theta_deg"]) for r in rows])
@@ -127,21 +176,18 @@ def draw_fig6(trials: Sequence[Mapping], path: str | Path, title: str = "") -> P
     ax1.set_title(f"final poses, magnified (arrow: heading, colour: θ°)\n{stats}", fontsize=9)
     if title:
         fig.suptitle(title)
-    return _save(fig, path, dpi=120)
+    return save_figure(fig, path, dpi=120)
 
 
-def plot_robustness(sweep: Mapping[str, Mapping], path: str | Path) -> Path:
+def plot_robustness(sweep: Mapping[str, Mapping], path: str | Path | None = None):
     """One panel per factor: success rate (top) and MAE X, θ (bottom) for each controller.
 
     `sweep`: factor → {"levels": [...], "unit": str, controller → [summary per level]}.
+    Returns the `Figure`, written to `path` if given.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     factors = list(sweep)
-    fig, axes = plt.subplots(2, len(factors), figsize=(3.4 * len(factors), 5.6), squeeze=False)
+    fig = new_figure((3.4 * len(factors), 5.6), layout="tight")
+    axes = fig.subplots(2, len(factors), squeeze=False)
     for j, factor in enumerate(factors):
         entry = sweep[factor]
         levels = entry["levels"]
@@ -160,16 +206,4 @@ def plot_robustness(sweep: Mapping[str, Mapping], path: str | Path) -> Path:
     axes[1, 0].set_ylabel("MAE")
     axes[0, 0].legend(fontsize=7)
     axes[1, 0].legend(fontsize=6)
-    return _save(fig, path, dpi=110)
-
-
-def _save(fig, path: str | Path, dpi: int) -> Path:
-    """Lay out, write and close a figure; returns its path."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)

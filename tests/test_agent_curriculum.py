@@ -109,7 +109,8 @@ def test_figure_4_has_four_panels(trained, tmp_path):
 
     assert mpimg.imread(png).shape[:2] == (840, 1200)
     again = plot_training_curves(result.episode_log, tmp_path / "fig4.png", window=5)
-    assert again.stat().st_size > 10_000
+    assert len(again.axes) == 4
+    assert (tmp_path / "fig4.png").stat().st_size > 10_000
 
 
 def test_a_reached_threshold_ends_the_phase_early_and_is_logged(tmp_path):

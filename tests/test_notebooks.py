@@ -3,10 +3,13 @@ with assertions on the figures it records (the Recommenders pattern)."""
 
 import ast
 import json
+import re
+from pathlib import Path
 
 import nbformat
 import numpy as np
 import pytest
+from IPython.core.inputtransformer2 import TransformerManager
 
 from mowerlib.evaluate import evaluate_agent
 from mowerlib.notebooks import NOTEBOOK_DIR, NOTEBOOKS, run_notebook
@@ -35,7 +38,7 @@ def test_notebook_is_committed_clean_and_follows_the_skeleton(path):
         assert cell.cell_type != "markdown" or "\\n" not in cell.source, cell.source[:80]
     for cell in code_cells:
         assert cell.outputs == [] and cell.execution_count is None, "commit without outputs"
-        tree = ast.parse(cell.source)
+        tree = ast.parse(TransformerManager().transform_cell(cell.source))  # magics allowed
         defs = [n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef | ast.ClassDef)]
         assert not defs, "no function or class definitions in notebooks"
     tagged = [c for c in code_cells if "parameters" in c.metadata.get("tags", [])]
@@ -43,6 +46,60 @@ def test_notebook_is_committed_clean_and_follows_the_skeleton(path):
     names = parameter_names(next(s for s in NOTEBOOKS if s.name == path.name))
     assert names and all(name.isupper() for name in names) and "RESULTS_DIR" in names
     assert "write_json_atomic" in code_cells[-1].source  # the last cell records the figures
+
+
+# A cell that draws: pyplot's show, a library figure function, or a displayed image file.
+DRAWS = re.compile(r"plt\.show\(\)|\b(draw_fig6|plot_robustness|plot_training_curves|"
+                   r"draw_frames_beside|draw_transfer_gap)\(|display\(Image\(")
+# What identifies each notebook's rendered tables in its HTML (Table I: the error measures)
+TABLES = {
+    "00_simulator": [],
+    "01_labeling_and_detector": ["mAP@0.5"],
+    "02_curriculum_training": ["Mean Abs. Error"],
+    "03_hardware_evaluation": ["Mean Abs. Error", "MAE θ°"],
+    "04_mujoco_hardware": ["MAE θ°"],
+}
+RESULTS_NOTEBOOKS = Path(__file__).resolve().parents[1] / "results" / "notebooks"
+
+
+def reading_problems(path: Path) -> list[str]:
+    """What a reader of the executed notebook at `path` would not see as meant, from its
+    nbconvert HTML: a drawing cell without an image, markdown rendering a literal backslash-n,
+    a table printed as text instead of an HTML table, an error output."""
+    from nbconvert import HTMLExporter
+    from nbconvert.filters.markdown import markdown2html
+
+    nb = nbformat.read(path, as_version=4)
+    html, _ = HTMLExporter().from_notebook_node(nb)
+    problems = []
+    for i, cell in enumerate(nb.cells):
+        if cell.cell_type == "markdown" and "\\n" in markdown2html(cell.source):
+            problems.append(f"cell {i}: markdown renders a literal \\n")
+        if cell.cell_type != "code":
+            continue
+        kinds = [o.output_type for o in cell.outputs]
+        if "error" in kinds:
+            problems.append(f"cell {i}: error output")
+        images = [o for o in cell.outputs if "image/png" in o.get("data", {})]
+        if DRAWS.search(cell.source) and not images:
+            problems.append(f"cell {i} draws but shows no image: {cell.source[:60]!r}")
+    tables = re.findall(r"<table.*?</table>", html, flags=re.S)
+    for marker in TABLES[path.stem]:
+        if not any(marker in t for t in tables):
+            problems.append(f"no HTML table shows {marker!r}")
+    if "|---|" in html:
+        problems.append("a Markdown table printed as text")
+    return problems
+
+
+@pytest.mark.parametrize("stem", sorted(TABLES))
+def test_committed_executed_notebook_reads_well(stem):
+    path = RESULTS_NOTEBOOKS / f"{stem}.ipynb"
+    assert path.exists(), f"{path} is the reader's record: `make reproduce` writes it"
+    assert path.stat().st_size < 4_000_000, f"{path}: {path.stat().st_size:,} bytes"
+    nb = nbformat.read(path, as_version=4)
+    assert all(c.execution_count for c in nb.cells if c.cell_type == "code"), "not executed"
+    assert reading_problems(path) == []
 
 
 def parameter_names(spec) -> list[str]:
@@ -66,6 +123,7 @@ def executed(tmp_path_factory):
             if "LOG_DIR" in names:
                 extra["LOG_DIR"] = str(out / "logs")
             cache[stem] = run_notebook(spec, out, out / "executed", smoke=True, parameters=extra)
+            assert reading_problems(out / "executed" / spec.name) == []
         return cache[stem], out
 
     return run

@@ -142,21 +142,20 @@ class MovingAverage:
 
 def plot_training_curves(
     episodes: dict[str, np.ndarray] | str | os.PathLike,
-    path: str | os.PathLike,
+    path: str | os.PathLike | None = None,
     window: int = 1000,
     thresholds: tuple[float, ...] | None = None,
-) -> Path:
-    """Fig. 4: one panel per phase, episode return and its moving average, into a PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+):
+    """Fig. 4: one panel per phase, episode return and its moving average. Returns the
+    `Figure`, written to `path` (PNG) if given."""
+    from mowerlib.report import new_figure, save_figure
 
     if not isinstance(episodes, dict):
         episodes = read_episode_log(episodes)
     phase = np.asarray(episodes["phase"]).astype(int)
     returns = np.asarray(episodes["episode_return"], dtype=float)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), constrained_layout=True)
+    fig = new_figure((10, 7), layout="constrained")
+    axes = fig.subplots(2, 2)
     for k, ax in enumerate(axes.flat, start=1):
         r = returns[phase == k]
         ax.set_title(f"phase {k} (reward $r^{k}$)")
@@ -175,8 +174,4 @@ def plot_training_curves(
         lo, hi = np.percentile(r, [1, 100])
         ax.set_ylim(lo - 0.05 * (hi - lo + 1), hi + 0.05 * (hi - lo + 1))
         ax.legend(loc="lower right", fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)

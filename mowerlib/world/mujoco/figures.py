@@ -26,12 +26,13 @@ def mujoco_frame(pose, geometry_config: GeometryConfig | None = None) -> np.ndar
         camera.close()
 
 
-def draw_frames_beside(pose, path: str | Path, seed: int = 0) -> Path:
+def draw_frames_beside(pose, path: str | Path | None = None, seed: int = 0):
     """Sim style, field style and MuJoCo frames of the same pose side by side (Fig. 2 style),
-    with the projected marker boxes drawn on each."""
-    import matplotlib.pyplot as plt
+    with the projected marker boxes drawn on each. Returns the `Figure` (written to `path` if
+    given)."""
+    from matplotlib.patches import Rectangle
 
-    from mowerlib.report import _save
+    from mowerlib.report import new_figure, save_figure
     from mowerlib.sim.field import FieldRenderer, FieldStyleConfig
     from mowerlib.sim.render import SimRenderer
 
@@ -46,27 +47,28 @@ def draw_frames_beside(pose, path: str | Path, seed: int = 0) -> Path:
         "MuJoCo (physics + OpenGL)": mujoco_frame(pose),
     }
     boxes = (geometry.marker_boxes(pose)[0] + 1) * np.array([160, 90, 160, 90])
-    fig, axes = plt.subplots(1, 3, figsize=(13, 2.9))
+    fig = new_figure((13, 2.9), layout="tight")
+    axes = fig.subplots(1, 3)
     for ax, (title, image) in zip(axes, frames.items(), strict=True):
         ax.imshow(image)
         for (x0, y0, x1, y1), colour in zip(boxes, ("cyan", "magenta"), strict=True):
-            ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec=colour, lw=0.8))
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec=colour, lw=0.8))
         ax.set_title(title, fontsize=9)
         ax.axis("off")
     fig.suptitle(f"the same pose X = {pose[0]:.2f} m, Y = {pose[1]:.2f} m, "
                  f"θ = {np.degrees(pose[2]):.0f}°; boxes: the projection", fontsize=9)  # fmt: skip
-    return _save(fig, path, 130)
+    return save_figure(fig, path, 130)
 
 
-def draw_transfer_gap(metrics: Mapping[str, Mapping], path: str | Path) -> Path:
+def draw_transfer_gap(metrics: Mapping[str, Mapping], path: str | Path | None = None):
     """mAP@0.5 and median center error per marker of each detector on the MuJoCo test set
-    (`metrics`: label → `evaluate_detector` result)."""
-    import matplotlib.pyplot as plt
-
-    from mowerlib.report import _save
+    (`metrics`: label → `evaluate_detector` result). Returns the `Figure` (written to `path`
+    if given)."""
+    from mowerlib.report import new_figure, save_figure
 
     names = ("stop_button", "logo")
-    fig, (ax_map, ax_err) = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig = new_figure((9, 3.2), layout="tight")
+    ax_map, ax_err = fig.subplots(1, 2)
     width = 0.8 / max(len(metrics), 1)
     for i, (label, m) in enumerate(metrics.items()):
         x = np.arange(len(names)) + i * width
@@ -80,4 +82,4 @@ def draw_transfer_gap(metrics: Mapping[str, Mapping], path: str | Path) -> Path:
     ax_err.set_ylim(0, None)
     ax_map.legend(fontsize=8, loc="lower left")
     fig.suptitle("detectors on MuJoCo test images (an unseen seed)", fontsize=9)
-    return _save(fig, path, 130)
+    return save_figure(fig, path, 130)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -38,11 +39,29 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise ValueError(
             f"unknown notebooks {sorted(unknown)}; known: {[s.stem for s in NOTEBOOKS]}"
         )
+    committed = spread = None
+    if args.check:
+        from mowerlib.reproduction import snapshot_records
+
+        if args.smoke:
+            raise ValueError("--check compares a full reproduction with the committed records "
+                             "and the multi-seed spread; --smoke runs small parameters: drop "
+                             "one of them")  # fmt: skip
+        spread_path = Path(args.multiseed or PROJECT_ROOT / "results" / "multiseed" /
+                           "summary.json")
+        if not spread_path.is_file():
+            raise FileNotFoundError(f"--check needs the multi-seed spread {spread_path}: run "
+                                    "`mowerlib sweep sweeps/multiseed.yaml --out "
+                                    "results/multiseed`, or give --multiseed")  # fmt: skip
+        spread = json.loads(spread_path.read_text())
+        committed = snapshot_records(PROJECT_ROOT / "results")  # before they are rewritten
     t0 = time.perf_counter()
     timing = {}
+    ran = []
     for spec in NOTEBOOKS:
         if wanted and spec.stem not in wanted and spec.name not in wanted:
             continue
+        ran.append(f"{spec.stem}.json")
         print(f"running {spec.name}{' (smoke)' if args.smoke else ''} ...", flush=True)
         record = run_notebook(spec, results, executed, smoke=args.smoke)
         timing[spec.stem] = record["_wall_clock_s"]
@@ -52,6 +71,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         timing_record = {"smoke": args.smoke, "notebooks_s": timing, "total_s": total}
         write_json_atomic(results / "reproduce_timing.json", timing_record)
     print(f"reproduction finished in {total:.1f} s; executed notebooks in {executed}")
+    if args.check:
+        from mowerlib.reproduction import check_reproduction, format_checks
+
+        reproduced = {n: json.loads((results / n).read_text()) for n in committed if n in ran}
+        rows = check_reproduction(committed, reproduced, spread)
+        print(format_checks(rows))
+        write_json_atomic(results / "reproduce_check.json",
+                          {"multiseed": str(spread_path), "checks": rows})  # fmt: skip
+        return 0 if all(r["ok"] for r in rows) else 1
     return 0
 
 
@@ -370,6 +398,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--results", default=None, help="results directory (default: results/)")
     rep.add_argument("--executed", default=None, help="where executed notebooks go")
     rep.add_argument("--only", nargs="*", help="notebook names or stems to run")
+    rep.add_argument("--check", action="store_true",
+                     help="compare the regenerated figures with the committed records, within "
+                          "bands from the multi-seed spread; exit 1 when one is outside")
+    rep.add_argument("--multiseed", default=None,
+                     help="the multi-seed sweep's summary, the bands (default: "
+                          "results/multiseed/summary.json)")
     rep.set_defaults(func=_cmd_reproduce)
     from mowerlib.control.calibration import add_calibrate_arguments, main_calibrate
 

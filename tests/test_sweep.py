@@ -64,7 +64,7 @@ def test_a_failing_point_is_reported_and_the_rest_go_on(tmp_path):
     assert all(t["point"]["evaluate.agent"].endswith("nope.pt") and "nope.pt" in t["error"]
                for t in failed)  # fmt: skip
     assert not any(p.name.startswith(".") for p in (tmp_path / "out" / "points").rglob("*"))
-    assert first["aggregate"]["n_seeds"] == 2  # the two that finished
+    assert first["n_seeds"] == 2  # the two that finished
     again = run_sweep(bad, tmp_path / "out", sequential=True, progress=False)
     assert (again["skipped"], again["failed"]) == (2, 2)  # finished work is not redone
 
@@ -79,8 +79,8 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert (summary["tasks"], summary["finished"], summary["failed"]) == (4, 4, 0)
-    assert summary["aggregate"]["n_seeds"] == 2
-    cells = summary["aggregate"]["table1"]["mae"]["x_cm"]
+    assert summary["n_seeds"] == 2
+    cells = summary["table1"]["mae"]["x_cm"]
     assert cells["ci_low"] <= cells["mean"] <= cells["ci_high"] and len(cells["values"]) == 2
     assert all(r["node"] and r["seconds"] > 0 for r in summary["per_task"])
     listening = summary["cluster"]["listening"]
@@ -89,7 +89,7 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     again = json.loads((out / "summary.json").read_text())
     assert (again["skipped"], again["finished"]) == (4, 0)
-    assert again["aggregate"] == summary["aggregate"]
+    assert again["table1"] == summary["table1"] and again["aggregate"] == "table1"
 
 
 CLUSTER = r'''

@@ -23,7 +23,8 @@ it, its seconds, its figures), so a rerun of the same sweep skips every finished
 crash loses only the task it interrupted. A task that still fails after `max_retries` is
 reported with its error; its point's later stages are reported as not run, the rest go on.
 `DIR/summary.json` (written atomically) holds `tasks`, `finished`, `skipped`, `failed`,
-every task's node and seconds, and the aggregate over the grid.
+every task's node and seconds, and the aggregate over the grid (its keys at the top level:
+`n_seeds`, `table1`, `success` for `table1`; `robustness` for `robustness`).
 
 Without `--address` a local Ray starts on this machine's cores (node address 127.0.0.1, no
 dashboard) and stops with the sweep; with it, the sweep joins an existing cluster (every

@@ -27,26 +27,39 @@ def summarise(spec: SweepSpec, tasks: list[_Task], seconds: float, cluster: dict
         "wall_clock_s": round(seconds, 2), "cluster": cluster,
         "nodes": sorted({r["node"] for r in rows if r["node"]}), "per_task": rows,
     }  # fmt: skip
-    if spec.aggregate is not None:
+    if spec.aggregate is not None:  # its keys at the top level (`n_seeds`, `table1`, …)
         done = [t for t in tasks if t.status in ("finished", "skipped")]
-        summary["aggregate"] = AGGREGATES[spec.aggregate](spec, done)
+        summary["aggregate"] = spec.aggregate
+        summary.update(AGGREGATES[spec.aggregate](spec, done))
     return summary
 
 
-def _evaluations(tasks: list[_Task]) -> list[tuple[dict, dict]]:
-    return [(t.point, t.record["figures"]) for t in tasks if t.stage == "evaluate"]
+def _evaluations(tasks: list[_Task], stage: str = "evaluate") -> list[tuple[dict, dict]]:
+    return [(t.point, t.record["figures"]) for t in tasks if t.stage == stage]
 
 
 def aggregate_table1(spec: SweepSpec, tasks: list[_Task]) -> dict:
     """Table I over the grid's runs (seeds): per cell the mean and a 95 % bootstrap interval
     (scipy.stats.bootstrap, BCa, 9999 resamples, fixed seed); the pooled success rate with
-    a Wilson interval; how many runs are at or below the paper in every cell."""
+    a Wilson interval; how many runs are at or below the paper in every cell. The same for
+    the `perfect` stage (perfect readings in the training env) under `perfect`, and the
+    detector stage's figures per seed under `detector`, when the spec has them."""
+    out = _table1_over(_evaluations(tasks))
+    if "perfect" in spec.stages:
+        out["perfect"] = _table1_over(_evaluations(tasks, "perfect"))
+    if "detector" in spec.stages:
+        runs = _evaluations(tasks, "detector")
+        out["detector"] = {"map50": [fig["map50"] for _, fig in runs],
+                           "seeds": [p.get("seed") for p, _ in runs]}  # fmt: skip
+    return out
+
+
+def _table1_over(runs: list[tuple[dict, dict]]) -> dict:
     import numpy as np
     from scipy import stats
 
     from mowerlib.report import PAPER_TABLE1
 
-    runs = _evaluations(tasks)
     if not runs:
         return {"n_seeds": 0}
     table: dict[str, dict[str, dict]] = {}
@@ -89,7 +102,7 @@ def aggregate_robustness(spec: SweepSpec, tasks: list[_Task]) -> dict:
         ctl = factor.setdefault(str(point.get("controller", "ddqn")), [])
         ctl.append({"level": point.get("level"), "success_rate": fig["success_rate"],
                     "table1": fig["table1"]})  # fmt: skip
-    return out
+    return {"robustness": out}
 
 
 AGGREGATES: dict[str, Callable] = {"table1": aggregate_table1,

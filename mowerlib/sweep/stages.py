@@ -114,10 +114,25 @@ def stage_evaluate(point, params, inputs, out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
+def stage_perfect(point, params, inputs, out: Path) -> dict:
+    """The upstream agent (or `params.agent`) in the training env with perfect readings, as
+    notebook 02 checks it: `mowerlib evaluate` with no detector and no reality model."""
+    agent = _upstream_file(inputs, "agent") or params.get("agent")
+    if agent is None:
+        raise ValueError("perfect needs an agent: an agent stage upstream, or params.agent")
+    argv = ["evaluate", "--out", out, "--agent", agent, "--seed", _seed(point, params),
+            "--protocol", point.get("protocol", params.get("protocol", "paper90"))]  # fmt: skip
+    if params.get("n") is not None:
+        argv += ["--n", params["n"]]
+    _cli(argv)
+    return json.loads((out / "summary.json").read_text())
+
+
 STAGES: dict[str, Callable] = {
     "detector": stage_detector,
     "agent": stage_agent,
     "evaluate": stage_evaluate,
+    "perfect": stage_perfect,
 }
 """Stage name → function(point, params, inputs, out) → record; `inputs` maps an upstream
 stage's name to its record (with `dir`, its results folder)."""

@@ -34,9 +34,13 @@ def _box_centers_scalar(boxes: tuple) -> tuple:
     """((u_min1, u_min2), (v_min1, v_min2), (u_max1, u_max2), (v_max1, v_max2)) → (u1, v1,
     u2, v2), clipped to [−1, 1]."""
     (umin1, umin2), (vmin1, vmin2), (umax1, umax2), (vmax1, vmax2) = boxes
-    return _clip_reading_scalar(
-        ((umin1 + umax1) * 0.5, (vmin1 + vmax1) * 0.5, (umin2 + umax2) * 0.5, (vmin2 + vmax2) * 0.5)
-    )
+    u1, v1 = (umin1 + umax1) * 0.5, (vmin1 + vmax1) * 0.5
+    u2, v2 = (umin2 + umax2) * 0.5, (vmin2 + vmax2) * 0.5
+    # the clip of `_clip_reading_scalar`, written out: this is the single env's hot path
+    return (-1.0 if u1 < -1.0 else 1.0 if u1 > 1.0 else u1,
+            -1.0 if v1 < -1.0 else 1.0 if v1 > 1.0 else v1,
+            -1.0 if u2 < -1.0 else 1.0 if u2 > 1.0 else u2,
+            -1.0 if v2 < -1.0 else 1.0 if v2 > 1.0 else v2)  # fmt: skip
 
 
 def _box_centers_array(boxes: np.ndarray) -> np.ndarray:

@@ -99,17 +99,18 @@ def reward_terms(
     bonus = docked & (worst_u < phase.c1)
     neutral = docked & (worst_u < 2 * phase.c1)  # includes `bonus`
     keep = 1.0 - neutral  # 1 where the penalty applies
-    w = config.tracking_weight
-    terms = {
-        "dock": bonus * phase.dock_reward,
-        "v1_tracking": abs(v1 - target_v[0]) * (-w * keep),
-        "v2_tracking": abs(v2 - target_v[1]) * (-w * keep),
-        "u1_centering": abs_u1 * (-phase.c2 * keep),
-        "u2_centering": abs_u2 * (-phase.c2 * keep),
-        "failure": (end_kind == EndKind.FAILED) * -config.failure_penalty,
-    }
-    reward = terms["dock"] + terms["v1_tracking"] + terms["v2_tracking"]
-    reward += terms["u1_centering"] + terms["u2_centering"] + terms["failure"]
+    tracking = -config.tracking_weight * keep
+    centering = -phase.c2 * keep
+    dock = bonus * phase.dock_reward
+    v1_tracking = abs(v1 - target_v[0]) * tracking
+    v2_tracking = abs(v2 - target_v[1]) * tracking
+    u1_centering = abs_u1 * centering
+    u2_centering = abs_u2 * centering
+    failure = (end_kind == EndKind.FAILED) * -config.failure_penalty
+    reward = dock + v1_tracking + v2_tracking
+    reward += u1_centering + u2_centering + failure
+    terms = {"dock": dock, "v1_tracking": v1_tracking, "v2_tracking": v2_tracking,
+             "u1_centering": u1_centering, "u2_centering": u2_centering, "failure": failure}
     return reward, terms
 
 

@@ -65,14 +65,14 @@ def step_end(x, y, theta, in_view, config, target_y: float, ops: SimpleNamespace
     |θ| above `config.max_heading_rad`). `config` is a `DockingConfig`.
     """
     docked = y >= target_y
-    failures = {
-        "marker_out_of_view": ops.logical_not(in_view),
-        "left_workspace_x": (x < config.workspace_x_m[0]) | (x > config.workspace_x_m[1]),
-        "left_workspace_y": y < config.workspace_y_min_m,
-        "turned_away": abs(theta) > config.max_heading_rad,
-    }
-    failed = failures["marker_out_of_view"] | failures["left_workspace_x"]
-    failed = (failed | failures["left_workspace_y"] | failures["turned_away"]) & (y < target_y)
+    x_low, x_high = config.workspace_x_m
+    out_of_view = ops.logical_not(in_view)
+    off_x = (x < x_low) | (x > x_high)
+    off_y = y < config.workspace_y_min_m
+    turned = abs(theta) > config.max_heading_rad
+    failed = (out_of_view | off_x | off_y | turned) & (y < target_y)
+    failures = {"marker_out_of_view": out_of_view, "left_workspace_x": off_x,
+                "left_workspace_y": off_y, "turned_away": turned}  # fmt: skip
     return docked * EndKind.DOCKED + failed * EndKind.FAILED, failures
 
 

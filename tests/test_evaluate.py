@@ -21,6 +21,7 @@ from mowerlib.evaluate import (
     table1,
     write_results,
 )
+from mowerlib.evaluate.metrics import distinct_trials
 from mowerlib.geometry import Geometry
 from mowerlib.sim import DockingConfig
 
@@ -85,6 +86,8 @@ def test_straight_driving_keeps_x_and_theta_and_both_runners_agree():
         assert a.final_y_m == pytest.approx(b.final_y_m, abs=1e-9)
     heading_zero = [r for r in vec if r.trial.start_theta_deg == 0.0]
     assert len(heading_zero) == 18
+    # the training env has no per-trial randomness: the grid's repeats are the same trial
+    assert distinct_trials(vec) == 45 and len(vec) == 90
     for r in heading_zero:  # straight along +Y: X and θ unchanged, stop within one step of 1 m
         assert r.end == "docked"
         assert r.final_x_m == pytest.approx(r.trial.start_x_m, abs=1e-12)
@@ -126,6 +129,7 @@ def test_evaluate_agent_on_a_saved_policy(tmp_path):
     path = policy.save(tmp_path / "agent.pt")
     summary = evaluate_agent(path, "paper90", tmp_path / "eval", seed=1)
     assert summary["n_trials"] == 90 and summary["protocol"] == "paper90"
+    assert summary["n_distinct_trials"] == 45  # perfect readings: 45 starts, twice
     assert (tmp_path / "eval" / "trials.csv").exists()
     direct = run_protocol(policy.act, "paper90", seed=1)
     assert summary["table1"] == table1(direct)

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 from mowerlib.core import OBSERVATION_SIZE, DockingConfig
-from mowerlib.evaluate.metrics import success_rate, table1
+from mowerlib.evaluate.metrics import distinct_trials, success_rate, table1
 from mowerlib.evaluate.runners import LoopSetup, PolicyFn, run_protocol
 from mowerlib.evaluate.writers import describe_setup, write_results
 
@@ -38,7 +38,8 @@ def evaluate_policy(
     if out_dir is None:
         table = table1(results)
         return {"success_rate": success_rate(results), "n_trials": len(results),
-                "table1": table, **info}  # fmt: skip
+                "n_distinct_trials": distinct_trials(results), "table1": table,
+                **info}  # fmt: skip
     from mowerlib.report import draw_fig6, table1_latex, table1_markdown
 
     summary = write_results(results, out_dir, info)

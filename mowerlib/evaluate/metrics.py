@@ -15,6 +15,7 @@ __all__ = [
     "TrialResult",
     "table1",
     "success_rate",
+    "distinct_trials",
     "SUCCESS_X_CM",
     "SUCCESS_THETA_DEG",
     "TABLE1_ROWS",
@@ -115,3 +116,12 @@ def table1(results: list[TrialResult]) -> dict[str, dict[str, float]]:
 
 def success_rate(results: list[TrialResult]) -> float:
     return float(np.mean([r.success for r in results]))
+
+
+def distinct_trials(results: list[TrialResult]) -> int:
+    """How many trials differ in their start or final pose: the paper90 grid's repeats in
+    the training env (no per-trial randomness) are bit-identical, so 90 trials there are 45
+    distinct ones, twice; through the reality model each repeat is a draw of its own."""
+    keys = {(r.row()["start_x_m"], r.row()["start_y_m"], r.row()["start_theta_deg"],
+             r.final_x_m, r.final_y_m, r.final_theta_deg) for r in results}  # fmt: skip
+    return len(keys)

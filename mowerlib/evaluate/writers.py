@@ -38,6 +38,7 @@ def write_results(
         "success_rate": metrics.success_rate(results),
         "n_trials": len(results),
         "n_success": int(sum(r.success for r in results)),
+        "n_distinct_trials": metrics.distinct_trials(results),
         "ends": {e: sum(r.end == e for r in results) for e in ("docked", "failed", "time_limit")},
         "mean_steps": float(np.mean([r.steps for r in results])),
         "table1": table,

@@ -106,7 +106,8 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
         counts = make_mujoco_dataset(args.n, args.out, args.seed, progress=not args.quiet)
     else:
-        counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet)
+        counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet,
+                              light=args.light)  # fmt: skip
     print(f"wrote {args.style}-style dataset {counts} to {args.out}")
     return 0
 
@@ -306,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="train,val,test fractions of a flat export (by --seed)")  # fmt: skip
     ds.add_argument("--images", default=None,
                     help="folder of the photos, for an export made without images")  # fmt: skip
+    ds.add_argument("--light", default="whole-day", choices=["whole-day", "daytime", "dusk"],
+                    help="field style: the sun elevations the frames are lit at")  # fmt: skip
     ds.add_argument("--quiet", action="store_true")
     ds.set_defaults(func=_cmd_dataset)
 

@@ -100,8 +100,34 @@ def test_no_markers_ends_failed_to_detect_after_the_timeout(policy):
     loop, mower, _ = setting(policy)
     r = DockingBehaviour(loop, BehaviourConfig(detect_timeout_s=3.0)).dock(mower, Blind())
     assert r.error_code == "failed_to_detect" and "3.0 s" in r.detail
+    assert "both markers missing" in r.detail and "readings without frames" in r.detail
     assert r.elapsed_s == pytest.approx(3.0, abs=0.21)
     assert mower.pose == mower.trajectory[0]  # it never moved
+
+
+class Frames:
+    """A camera whose every frame is one grey level (with a little noise): no mower in it."""
+
+    def __init__(self, level):
+        self.rng, self.level = np.random.default_rng(0), level
+
+    def observe(self, pose):
+        noise = self.rng.normal(0, 2, (180, 320, 3))
+        return {"frame": np.clip(self.level + noise, 0, 255).astype(np.uint8)}
+
+
+@pytest.mark.parametrize("level, says", [(12, "the frames are dark (median brightness 12/255"),
+                                         (245, "overexposed"), (120, "the light looks usable")])
+def test_failed_to_detect_says_why_from_the_frames(policy, level, says):
+    from mowerlib.detect.infer import MarkerDetector
+
+    reader = MarkerDetector.load(PROJECT_ROOT / "results" / "detector-field.pt")
+    loop = ControlLoop(policy, policy.action_table, Geometry(GeometryConfig()), reader,
+                       ControlConfig())  # fmt: skip
+    mower = SimulatedMower(START, REALITY, 0.2, np.random.default_rng(3))
+    r = DockingBehaviour(loop, BehaviourConfig(detect_timeout_s=1.0)).dock(mower, Frames(level))
+    assert r.error_code == "failed_to_detect" and says in r.detail, r.detail
+    assert not r.success and mower.pose == mower.trajectory[0]
 
 
 def test_undock_reverses_to_the_staging_pose(policy):

@@ -81,7 +81,8 @@ def test_dataset_has_absent_markers_and_distinct_split_streams(sim_data):
 
 
 def test_field_style_boxes_hold_the_red_button(tmp_path):
-    make_dataset("field", 20, tmp_path, seed=5, progress=False)
+    # in daylight (at dusk the button is as dark as the rest; the boxes are the same geometry)
+    make_dataset("field", 20, tmp_path, seed=5, progress=False, light="daytime")
     split = load_split(tmp_path, "train")
     hits = 0
     for image, boxes, present in zip(split.images, split.boxes, split.present, strict=True):

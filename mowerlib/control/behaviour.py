@@ -37,6 +37,8 @@ __all__ = ["ERROR_CODES", "STATES", "ChargingContact", "BehaviourConfig", "Feedb
 
 ERROR_CODES = DOCK_ERROR_CODES  # result error code → what it means (the wire's, once)
 STATES = DOCK_STATES
+DARK_FRAME = 40.0  # median frame brightness (0–255) under which FAILED_TO_DETECT says "dark"
+BRIGHT_FRAME = 225.0  # and over which it says "overexposed"
 
 
 @dataclass(frozen=True)
@@ -114,7 +116,7 @@ class DockingBehaviour:
                 approaches.append(outcome)
                 if not seen:
                     return self._result(plant, "failed_to_detect", approaches,
-                                        f"no markers in {self.config.detect_timeout_s} s")
+                                        self._why_not_seen())
                 if outcome.reason != "observed_y":
                     return self._result(plant, "failed_to_control", approaches, outcome.reason)
                 if self._verify(plant):
@@ -148,13 +150,18 @@ class DockingBehaviour:
         loop = self.loop
         loop.reset()
         seen, waited = False, 0
+        self._waiting: list[tuple[int, float | None]] = []  # (markers missing, brightness)
         self._set("waiting")
         limit = self.config.periods(self.config.detect_timeout_s)
         while True:
-            decision = loop.step(**sensor.observe(plant.pose))
+            observation = sensor.observe(plant.pose)
+            decision = loop.step(**observation)
             never_seen = not seen and decision.reason in ("waiting_for_markers", "markers_lost")
             if never_seen:
                 waited += 1
+                frame = observation.get("frame")
+                self._waiting.append((decision.missed,
+                                      None if frame is None else float(np.mean(frame))))
                 if decision.stop and waited < limit:  # the loop gives up sooner: wait on
                     loop.reset()
                     plant.apply(0.0, 0.0)
@@ -172,6 +179,27 @@ class DockingBehaviour:
                                    list(plant.trajectory)), seen  # fmt: skip
             plant.apply(decision.v, decision.omega)
             self._tick(decision.observed_pose)
+
+    def _why_not_seen(self) -> str:
+        """FAILED_TO_DETECT's reason: how long it waited, how many frames missed one or both
+        markers, and what the frames' brightness says (too dark at dusk, or overexposed)."""
+        waiting = self._waiting
+        both = sum(missed >= 2 for missed, _ in waiting)
+        reason = (f"no markers in {self.config.detect_timeout_s} s: {len(waiting)} frames, both "
+                  f"markers missing (not detected, or rejected as no mower's) in {both}, one in "
+                  f"{len(waiting) - both}")  # fmt: skip
+        levels = [b for _, b in waiting if b is not None]
+        if not levels:
+            return reason + " (readings without frames: no light to judge)"
+        median = float(np.median(levels))
+        if median < DARK_FRAME:
+            return (reason + f"; the frames are dark (median brightness {median:.0f}/255, under "
+                    f"{DARK_FRAME}): too little light for the detector (dusk or night)")
+        if median > BRIGHT_FRAME:
+            return (reason + f"; the frames are overexposed (median brightness {median:.0f}/255,"
+                    f" over {BRIGHT_FRAME}): sun in the lens or exposure stuck")
+        return (reason + f"; the light looks usable (median brightness {median:.0f}/255): the "
+                "mower out of view, the markers hidden or dirty, or another camera")
 
     def _verify(self, plant: Plant) -> bool:
         self._set("verify")

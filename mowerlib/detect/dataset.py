@@ -133,10 +133,17 @@ def make_dataset(
     config: DatasetConfig | None = None,
     geometry_config: GeometryConfig | None = None,
     progress: bool = True,
+    light: str = "whole-day",
 ) -> dict[str, int]:
-    """Render and label n images into a YOLO-layout dataset at `out`; returns split sizes."""
+    """Render and label n images into a YOLO-layout dataset at `out`; returns split sizes.
+    Field-style frames are lit at the sun elevations `light` names (`mowerlib.sim.daylight`:
+    "whole-day", the default, "daytime" or "dusk")."""
+    from mowerlib.sim.daylight import LIGHTS
+
     if style not in STYLES:
         raise ValueError(f"style must be one of {STYLES}, got {style!r}")
+    if light not in LIGHTS:
+        raise ValueError(f"light must be one of {sorted(LIGHTS)}, got {light!r}")
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be a positive integer number of images, got {n!r}")
     config = config or DatasetConfig()
@@ -148,9 +155,8 @@ def make_dataset(
     children = np.random.SeedSequence(seed).spawn(len(SPLITS) + 1)
     field = None
     if style == "field":  # one texture bank for all splits, from its own stream
-        field = FieldRenderer(
-            geometry_config, FieldStyleConfig(), np.random.default_rng(children[-1])
-        )
+        field = FieldRenderer(geometry_config, FieldStyleConfig(daylight=LIGHTS[light]),
+                              np.random.default_rng(children[-1]))  # fmt: skip
     sizes = {}
     bar = tqdm(total=n, desc=f"{style} dataset", disable=not progress)
     for split, count, child in zip(SPLITS, counts, children, strict=False):
@@ -171,8 +177,10 @@ def make_dataset(
             bar.update(1)
         sizes[split] = int(count)
     bar.close()
-    write_data_yaml(out, {"style": style, "seed": seed, "n": n,
-                          "generator": generator_fingerprint(config, geometry_config)})  # fmt: skip
+    fingerprint = generator_fingerprint(config, geometry_config, FieldStyleConfig(
+        daylight=LIGHTS[light]))  # fmt: skip
+    write_data_yaml(out, {"style": style, "seed": seed, "n": n, "light": light,
+                          "generator": fingerprint})  # fmt: skip
     return sizes
 
 
@@ -226,14 +234,14 @@ def make_field_photos(
 
 
 def generator_fingerprint(
-    config: DatasetConfig | None = None, geometry_config: GeometryConfig | None = None
+    config: DatasetConfig | None = None, geometry_config: GeometryConfig | None = None,
+    style: FieldStyleConfig | None = None,
 ) -> str:
     """A short hash of everything that shapes a generated dataset, so a stale one is remade."""
     import hashlib
 
-    text = repr(
-        (config or DatasetConfig(), geometry_config or GeometryConfig(), FieldStyleConfig())
-    )
+    text = repr((config or DatasetConfig(), geometry_config or GeometryConfig(),
+                 style or FieldStyleConfig()))  # fmt: skip
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 

@@ -9,7 +9,9 @@ What varies per image (Tobin et al. 2017 found texture diversity and distractors
 - marker 1: a red round stop button (a disc with a darker rim and a highlight);
 - marker 2: a logo-like emblem (a dark plate carrying a light mark);
 - distractors on the ground: other red and dark shapes (flowers, toys, stones);
-- lighting: gain, white balance and gamma; soft cast shadows across the scene;
+- lighting: the sun's elevation over a whole day, noon to dusk (`mowerlib.sim.daylight`:
+  exposure, colour, sensor gain, how hard the shadows are), then gain, white balance and
+  gamma; soft cast shadows across the scene;
 - the camera: its pose jittered by up to ±2 cm and ±1° from the nominal one, so the labels
   come from the jittered geometry the image was drawn with;
 - an occluder (a leaf or a branch) hiding a marker in some frames (that marker is labelled
@@ -31,6 +33,7 @@ import cv2
 import numpy as np
 
 from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.sim.daylight import WHOLE_DAY, DaylightConfig, draw_light
 from mowerlib.sim.palette import BODY_COLOURS, DISTRACTOR_COLOURS, random_colour
 
 __all__ = ["FieldRenderer", "FieldStyleConfig", "RenderedFrame", "make_ground_texture"]
@@ -56,6 +59,7 @@ class FieldStyleConfig:
     jpeg_quality: tuple[int, int] = (45, 95)
     gain: tuple[float, float] = (0.65, 1.35)
     stop_button_radius_m: float = 0.03
+    daylight: DaylightConfig = WHOLE_DAY  # the sun elevations the frames are lit at
 
 
 @dataclass
@@ -331,14 +335,15 @@ class FieldRenderer:
         pose = np.asarray(pose, dtype=float).reshape(3)
         geometry = self._jittered_geometry(rng)
         image = self._ground(geometry, rng)
-        if rng.random() < s.shadow_probability:  # a cast shadow (tree, fence) across the scene
+        light = draw_light(rng, s.daylight)
+        if light.shadow_strength > 0 and rng.random() < s.shadow_probability:  # tree, fence
             mask = np.zeros(image.shape[:2], np.float32)
             n = int(rng.integers(4, 9))
             pts = rng.uniform([0, 0], [self.width, self.height], size=(n, 2))
             hull = cv2.convexHull(pts.astype(np.float32)).astype(np.int32)
             cv2.fillPoly(mask, [hull], 1.0)
             mask = cv2.GaussianBlur(mask, (0, 0), rng.uniform(2, 8))
-            image *= (1 - rng.uniform(0.25, 0.55) * mask)[..., None]
+            image *= (1 - light.shadow_strength * rng.uniform(0.25, 0.55) * mask)[..., None]
         self._distractors(image, rng)
         outlines = self._mower(image, geometry, pose, rng)
 
@@ -364,7 +369,7 @@ class FieldRenderer:
         gain = rng.uniform(*s.gain)
         balance = rng.uniform(0.9, 1.1, 3)
         gamma = rng.uniform(0.8, 1.25)
-        image = 255.0 * np.clip(image * (gain * balance) / 255.0, 0, 1) ** gamma
+        image = 255.0 * np.clip(light.apply(image) * (gain * balance) / 255.0, 0, 1) ** gamma
         if rng.random() < s.motion_blur_probability:
             length = int(rng.integers(2, 4))
             kernel = np.zeros((length, length), np.float32)
@@ -378,7 +383,7 @@ class FieldRenderer:
             sigma = rng.uniform(*s.blur_sigma_px)
             if sigma > 0.15:
                 image = cv2.GaussianBlur(image, (0, 0), sigma)
-        image = image + rng.normal(0, rng.uniform(*s.noise_sigma), image.shape)
+        image = image + rng.normal(0, rng.uniform(*s.noise_sigma) * light.noise_gain, image.shape)
         image = np.clip(image, 0, 255).astype(np.uint8)
         quality = int(rng.integers(s.jpeg_quality[0], s.jpeg_quality[1] + 1))
         ok, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])

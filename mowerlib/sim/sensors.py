@@ -20,11 +20,15 @@ class RenderedCamera:
 
     The field scene (ground, distractors, light) is fixed for one `RenderedCamera`, as it is
     for one real trial; only the mower moves and the sensor noise changes frame to frame.
+    `light` names the sun elevations a trial's scene is drawn at (`mowerlib.sim.daylight`):
+    "daytime" (Table I's conditions), "dusk", or "whole-day".
     """
 
     def __init__(
-        self, style: str, geometry_config: GeometryConfig, seed: int, image_noise_sigma: float = 0.0
+        self, style: str, geometry_config: GeometryConfig, seed: int,
+        image_noise_sigma: float = 0.0, light: str = "daytime",
     ) -> None:
+        from mowerlib.sim.daylight import LIGHTS
         from mowerlib.sim.field import FieldRenderer, FieldStyleConfig
         from mowerlib.sim.render import SimRenderer
 
@@ -37,8 +41,11 @@ class RenderedCamera:
         if style == "sim":
             self._sim = SimRenderer(Geometry(geometry_config))
         else:
+            if light not in LIGHTS:
+                raise ValueError(f"light must be one of {sorted(LIGHTS)}, got {light!r}")
             fixed = FieldStyleConfig(n_textures=1, camera_jitter_m=0.0, camera_jitter_deg=0.0,
-                                     occlusion_probability=0.0)  # fmt: skip
+                                     occlusion_probability=0.0,
+                                     daylight=LIGHTS[light])  # fmt: skip
             self._field = FieldRenderer(geometry_config, fixed, seed=seed)
 
     def observe(self, pose) -> dict[str, np.ndarray]:

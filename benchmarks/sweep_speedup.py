@@ -40,9 +40,14 @@ def main() -> int:
             t0 = time.perf_counter()
             summary = run_sweep(spec, out, num_cpus=args.num_cpus,
                                 sequential=mode == "sequential", progress=False)
+            seconds = [r["seconds"] for r in summary["per_task"] if r["seconds"]]
             runs[mode] = {"wall_clock_s": round(time.perf_counter() - t0, 1),
                           "tasks": summary["tasks"], "finished": summary["finished"],
                           "failed": summary["failed"],
+                          # the tasks' own time: what the wall clock would be without
+                          # scheduling, start-up and the machine's other work
+                          "task_seconds_sum": round(sum(seconds), 1),
+                          "task_seconds_max": round(max(seconds), 1),
                           "load_average_1min": [round(load0, 2),
                                                 round(os.getloadavg()[0], 2)]}
         print(f"{mode}: {runs[mode]}", flush=True)

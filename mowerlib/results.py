@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PROJECT_ROOT", "results_dir", "write_json_atomic", "to_jsonable"]
+__all__ = ["PROJECT_ROOT", "results_dir", "write_json_atomic", "to_jsonable", "torch_bytes"]
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
@@ -78,3 +78,15 @@ def read_torch_file(path: str | os.PathLike, what: str, error: type[Exception]) 
         first_line = str(exc).splitlines()[0] if str(exc) else ""
         reason = f"{type(exc).__name__}: {first_line}"
         raise error(f"{path} is not a readable {what} ({reason})") from exc
+
+
+def torch_bytes(obj) -> bytes:
+    """`torch.save` into memory: the zip's inner folder is always "archive", where saving
+    to a file names it after the file (a temporary name makes every save's bytes differ)."""
+    import io
+
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    return buffer.getvalue()

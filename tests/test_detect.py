@@ -95,6 +95,21 @@ def test_field_style_boxes_hold_the_red_button(tmp_path):
     assert hits >= 0.8 * split.present[:, 0].sum()
 
 
+def test_two_trainings_with_one_seed_give_the_same_weights_bytes(sim_data, tmp_path):
+    """Same data, same seed, one thread: the same checkpoint byte for byte (no wall clock
+    and no temporary file name in it)."""
+    import hashlib
+
+    digests = []
+    for run in ("a", "b"):
+        out = tmp_path / run / "det.pt"
+        train_detector(sim_data, out, DetectorConfig(),
+                       DetectorTrainConfig(epochs=2, batch_size=16, threads=1, seed=7),
+                       progress=False)  # fmt: skip
+        digests.append(hashlib.sha256(out.read_bytes()).hexdigest())
+    assert digests[0] == digests[1]
+
+
 def test_short_training_lowers_the_loss_and_checkpoint_loads(trained):
     path, result = trained
     losses = [h["train_loss"] for h in result["history"]]

@@ -16,7 +16,6 @@ observation size, that they match: a mismatched agent would otherwise pick wrong
 from __future__ import annotations
 
 import dataclasses
-import io
 import os
 import warnings
 from pathlib import Path
@@ -28,7 +27,7 @@ import torch
 from mowerlib.agent.network import QNetwork
 from mowerlib.core.reward import CurriculumPhase, RewardConfig
 from mowerlib.geometry import GeometryConfig
-from mowerlib.results import read_torch_file, write_atomic
+from mowerlib.results import read_torch_file, torch_bytes, write_atomic
 from mowerlib.sim import DockingConfig
 
 __all__ = ["Policy", "CheckpointError", "docking_config_from_dict", "FORMAT", "FORMAT_VERSION"]
@@ -282,11 +281,3 @@ class Policy:
             if tmp.exists():
                 tmp.unlink()
         return path
-
-
-def torch_bytes(obj) -> bytes:
-    """`torch.save` into memory: the zip's inner folder is always "archive", where saving
-    to a file names it after the file (a temporary name makes every save's bytes differ)."""
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    return buffer.getvalue()

@@ -22,7 +22,7 @@ from tqdm.auto import tqdm
 
 from mowerlib.detect.labels import LabelledSplit, load_split
 from mowerlib.detect.model import DetectorConfig, MarkerNet, decode_grid
-from mowerlib.results import read_torch_file, write_atomic
+from mowerlib.results import read_torch_file, torch_bytes, write_atomic
 
 __all__ = [
     "DetectorTrainConfig",
@@ -210,7 +210,8 @@ def save_detector(path: str | Path, model: MarkerNet, extra: dict[str, Any] | No
         "state_dict": model.state_dict(),
         **(extra or {}),
     }
-    return write_atomic(path, lambda tmp: torch.save(payload, tmp))
+    # bytes from memory: the same training gives the same file (`torch_bytes`)
+    return write_atomic(path, lambda tmp: Path(tmp).write_bytes(torch_bytes(payload)))
 
 
 def _config_from_dict(data: dict) -> DetectorConfig:
@@ -338,8 +339,9 @@ def train_detector(
             score = val_loss if np.isfinite(val_loss) else history[-1]["train_loss"]
             if score < best:
                 best = score
+                losses = [{k: v for k, v in h.items() if k != "elapsed_s"} for h in history]
                 save_detector(out, model, {"train_config": dataclasses.asdict(train),
-                                           "history": history, "data": str(data)})  # fmt: skip
+                                           "history": losses, "data": str(data)})  # fmt: skip
             if train.max_minutes is not None and elapsed > 60 * train.max_minutes:
                 stopped_early = epoch + 1 < train.epochs
                 if stopped_early:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -42,13 +43,16 @@ def add_sweep_arguments(parser) -> None:
 
 
 def loopback_command(argv: list[str]) -> list[str]:
-    """`argv` (a command) inside new network and PID namespaces with `lo` up."""
+    """`argv` (a command) inside new network and PID namespaces with `lo` up. When the
+    outer `unshare` is killed, so is its child, the namespace's first process, and with it
+    every process of the namespace (Ray's included): `--kill-child`."""
     missing = [tool for tool in ("unshare", "ip") if shutil.which(tool) is None]
     if missing:
         raise ValueError(f"--network loopback needs {' and '.join(missing)} (util-linux, "
                          "iproute2); or use --network host")  # fmt: skip
     user = [] if os.geteuid() == 0 else ["--map-root-user"]
-    return ["unshare", "--net", "--pid", "--fork", "--mount-proc", *user, "sh", "-c",
+    return ["unshare", "--net", "--pid", "--fork", "--kill-child", "--mount-proc", *user,
+            "sh", "-c",
             'ip link set lo up && exec "$@"', "sh", *argv]  # fmt: skip
 
 
@@ -56,11 +60,15 @@ def main_sweep(args) -> int:
     local_ray = args.address is None and not args.sequential
     if local_ray and args.network == "loopback" and os.environ.get(NETNS_ENV) != "1":
         cmd = loopback_command([sys.executable, "-m", "mowerlib.cli", "sweep", *_argv_of(args)])
-        run = subprocess.run(cmd, env={**os.environ, NETNS_ENV: "1"})
-        if run.returncode == 1 and not (Path(args.out) / "summary.json").exists():
+        run = subprocess.Popen(cmd, env={**os.environ, NETNS_ENV: "1"})
+        # a SIGTERM to this process ends the namespace's too: unshare ignores SIGTERM while
+        # it waits, so it is killed, and --kill-child takes every process inside with it
+        signal.signal(signal.SIGTERM, lambda signum, frame: run.kill())
+        code = run.wait()
+        if code == 1 and not (Path(args.out) / "summary.json").exists():
             print("mowerlib sweep: could not start in a loopback namespace (unshare refused?); "
                   "--network host runs on the machine's network", file=sys.stderr)
-        return run.returncode
+        return code
     spec = load_spec(args.spec)
     summary = run_sweep(spec, args.out, args.address, args.num_cpus, args.sequential,
                         progress=not args.quiet)  # fmt: skip

@@ -22,10 +22,37 @@ from mowerlib.world.mujoco.runner import MujocoSetup  # noqa: E402
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 
-def test_the_runner_is_registered_and_refuses_mqtt():
+def test_over_mqtt_the_node_hosts_the_physics_and_the_trials_are_the_in_process_ones():
+    """A real Mosquitto, a lockstep node with the MuJoCo mower, the camera rendering the body
+    each state reports, the MuJoCo detector in the loop: the same trials, bit for bit."""
+    from mowerlib.evaluate import run_protocol
+    from mowerlib.world.mujoco.evaluate import mujoco_setup
+
     assert "mujoco" in RUNNERS
-    with pytest.raises(ValueError, match="in process only"):
-        MujocoSetup(transport="mqtt")
+    docking = DockingConfig()
+    from mowerlib.baselines import PController
+
+    policy = PController(docking.action_array)
+    runs = {}
+    for transport in ("inproc", "mqtt"):
+        setup = mujoco_setup(str(RESULTS / "detector-mujoco.pt"), transport=transport)
+        runs[transport] = run_protocol(policy, "random", seed=5, docking_config=docking,
+                                       runner="mujoco", setup=setup, n_trials=2)  # fmt: skip
+    inproc, mqtt = runs["inproc"], runs["mqtt"]
+    assert [r.row() for r in mqtt] == [r.row() for r in inproc]
+    assert all(r.end == "docked" for r in mqtt), [r.row() for r in mqtt]
+
+
+def test_a_world_the_node_cannot_build_is_rejected_with_its_reason(caplog):
+    from mowerlib.mqtt.lockstep import LockstepRig
+    from mowerlib.reality import load_reality
+
+    with LockstepRig(timeout_s=3.0) as rig:
+        bad = {"kind": "mujoco", "geometry": {}, "world": {"no_such_field": 1.0}, "scene": {}}
+        with pytest.raises(TimeoutError):  # no reset state: the reset was refused
+            rig.plant((0.0, 0.2, 0.0), load_reality("default"), 1, bad)
+        assert rig.node.counts()["rejected"].get("bad_value") == 1
+    assert "world.world: unknown fields ['no_such_field']" in caplog.text
 
 
 def test_p_controller_docks_in_mujoco_through_the_cli(tmp_path):

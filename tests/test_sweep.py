@@ -132,6 +132,34 @@ log, _ = sweep.communicate(timeout=600)
 '''
 
 
+def test_sigterm_to_the_sweep_ends_every_process_it_started(tmp_path):
+    """`kill PID` of a running `mowerlib sweep` ends its loopback namespace: Ray's servers
+    and workers go with it, and no task's folder is left half written (an interrupted task
+    leaves only its temporary folder)."""
+    import signal
+    import time
+
+    import psutil
+
+    spec = evaluate_spec(tmp_path, [0, 1, 2, 3], n=400)
+    sweep = subprocess.Popen([sys.executable, "-m", "mowerlib.cli", "sweep", str(spec), "--out",
+                              str(tmp_path / "out"), "--num-cpus", "2", "--quiet"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    started, deadline = [], time.monotonic() + 120
+    while time.monotonic() < deadline:
+        started = psutil.Process(sweep.pid).children(recursive=True)
+        if any("ray::" in " ".join(p.cmdline()) for p in started if p.is_running()):
+            break  # a Ray worker runs a task
+        time.sleep(0.5)
+    assert any(p.name() in ("raylet", "gcs_server") for p in started), started
+    sweep.send_signal(signal.SIGTERM)
+    sweep.wait(timeout=30)
+    gone, alive = psutil.wait_procs(started, timeout=30)
+    assert alive == [], alive
+    finals = list((tmp_path / "out").glob("points/*/evaluate"))  # renamed when complete
+    assert all((d / "record.json").is_file() for d in finals), finals
+
+
 def test_a_two_node_cluster_on_loopback_finishes_after_losing_a_node(tmp_path):
     script = tmp_path / "cluster.py"
     script.write_text(CLUSTER)

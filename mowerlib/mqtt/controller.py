@@ -216,9 +216,11 @@ class ControllerClient:
         msg = schema.Estop("stop", time.time())
         return self.client.publish(self.topics.estop, schema.encode(msg), qos=1)
 
-    def sim_reset(self, trial: int, pose, seed, reality):
+    def sim_reset(self, trial: int, pose, seed, reality, world: dict | None = None):
+        """Reset the virtual mower (`world`: None for the kinematic one, or a MuJoCo world's
+        configuration, `mowerlib.world.mujoco.remote.world_message`)."""
         msg = schema.SimReset("reset", self.session, trial, time.time(),
-                              tuple(float(p) for p in pose), seed, reality)  # fmt: skip
+                              tuple(float(p) for p in pose), seed, reality, world)  # fmt: skip
         return self.client.publish(self.topics.sim, schema.encode(msg), qos=1)
 
     def sim_stop(self, trial: int):

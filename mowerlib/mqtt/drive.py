@@ -14,7 +14,7 @@ from mowerlib.core.kinematics import CONTROL_PERIOD_S
 if TYPE_CHECKING:  # the simulator is imported only where a virtual mower is built
     from mowerlib.reality import RealityConfig, SimulatedMower
 
-__all__ = ["MotorDriver", "SimulatedDrive", "make_simulated_mower", "DT_S"]
+__all__ = ["MotorDriver", "SimulatedDrive", "make_simulated_mower", "make_sim_plant", "DT_S"]
 
 DT_S = CONTROL_PERIOD_S  # the control period (5 Hz), as in the in-process runner
 
@@ -51,6 +51,19 @@ def make_simulated_mower(
 
     return SimulatedMower(tuple(float(p) for p in pose), reality or RealityConfig(), dt,
                           np.random.default_rng(seed), limit=limit)  # fmt: skip
+
+
+def make_sim_plant(reset, dt: float = DT_S,
+                   limit: Callable[[float, float], tuple[float, float]] | None = None):  # fmt: skip
+    """The virtual mower a sim reset (`schema.SimReset`) asks for: the kinematic
+    `make_simulated_mower`, or with a `world` the MuJoCo world's mower
+    (`mowerlib.world.mujoco.remote.node_plant`; its physics has no command limit to apply,
+    the node's validator bounds the commands). ValueError when the world is not one."""
+    if reset.world is None:
+        return make_simulated_mower(reset.pose, reset.reality, reset.seed, dt, limit=limit)
+    from mowerlib.world.mujoco.remote import node_plant
+
+    return node_plant(reset.world, reset.pose)
 
 
 class SimulatedDrive:
@@ -93,3 +106,8 @@ class SimulatedDrive:
     @property
     def trajectory(self) -> list[tuple[float, float, float]]:
         return self.mower.trajectory
+
+    @property
+    def body(self) -> list[float] | None:
+        """A MuJoCo mower's generalized positions now (None for the kinematic one)."""
+        return getattr(self.mower, "body", None)

@@ -149,11 +149,16 @@ class LockstepRig:
         `make_simulated_mower(start_pose, reality, seed)`: `run_closed_loop` with this rig's
         remote mower as the plant (`camera=` / `truth=` name the sensor as there)."""
         sensor = one_sensor(sensor, camera, truth)
+        return run_closed_loop(loop, self.plant(start_pose, reality, seed), sensor)
+
+    def plant(self, start_pose, reality: RealityConfig, seed,
+              world: dict | None = None) -> LockstepPlant:  # fmt: skip
+        """A new trial's remote mower at `start_pose`: the kinematic one, or with `world`
+        the MuJoCo world's (`mowerlib.world.mujoco.remote`; its states carry the body)."""
         if self.controller is None:
             raise RuntimeError("use the rig as a context manager: with LockstepRig() as rig")
         self.trial += 1
-        return run_closed_loop(loop, LockstepPlant(self, self.trial, start_pose, reality, seed),
-                               sensor)  # fmt: skip
+        return LockstepPlant(self, self.trial, start_pose, reality, seed, world)
 
     def _wait(self, trial: int, event: str, trajectory: list | None = None) -> State:
         """The next state of `trial` with `event`; "step" states on the way extend
@@ -189,12 +194,13 @@ class LockstepPlant:
     """The rig's remote mower as the closed loop's plant (`mowerlib.control.Plant`): its pose
     and trajectory are those the lockstep node reports."""
 
-    def __init__(self, rig: LockstepRig, trial: int, start_pose, reality, seed) -> None:
+    def __init__(self, rig: LockstepRig, trial: int, start_pose, reality, seed,
+                 world: dict | None = None) -> None:  # fmt: skip
         self.rig = rig
         self.trial = trial
-        rig.controller.sim_reset(trial, start_pose, seed, reality)
+        rig.controller.sim_reset(trial, start_pose, seed, reality, world)
         state = rig._wait(trial, "reset")
-        self.pose = state.pose
+        self.pose, self.body = state.pose, state.body  # body: a MuJoCo mower's qpos
         self.trajectory = [state.pose]
         self.clamped = state.clamped
 
@@ -207,13 +213,14 @@ class LockstepPlant:
                 f"the mower clamped ({v}, {omega}) to its limits: the run is no longer the "
                 "in-process one; widen the node's VelocityLimits"
             )
-        self.pose = state.pose
+        self.pose, self.body = state.pose, state.body
         return self.pose
 
     def stop(self) -> tuple[float, float, float]:
         """A sim stop: the node's `SimulatedMower.stop()` drains the commands in flight."""
         self.rig.controller.sim_stop(self.trial)
-        self.pose = self.rig._wait(self.trial, "stop", self.trajectory).pose
+        state = self.rig._wait(self.trial, "stop", self.trajectory)
+        self.pose, self.body = state.pose, state.body
         return self.pose
 
 

@@ -1,21 +1,20 @@
 """The virtual mower node (`mowerlib mower`): plays the Raspberry Pi on the mower and the mower.
 
-It subscribes to `cmd`, `estop`, `estop/release`, `sim` and the controller's status,
-validates every message (`schema`, `commands`), drives a `MotorDriver` and publishes its
-state (with `charging`). Each fail-safe rule is a stop (v = ω = 0) with a reason:
-`watchdog` (no valid command for 0.5 s, on the node's own timer); `controller_offline`
+It subscribes to `cmd`, `estop`, `estop/release`, `sim` and the controller's status, validates
+every message (`schema`, `commands`), drives a `MotorDriver` and publishes its state (with
+`charging`; a MuJoCo plant's body too). Each fail-safe rule is a stop (v = ω = 0) with a
+reason: `watchdog` (no valid command for 0.5 s, on the node's own timer); `controller_offline`
 (its session went offline: a Last Will after a crash or a takeover, or a clean exit) and
-`session_changed`; `broker_lost`; `estop` (anything on `estop` latches, saved before the
-stop is published; only a valid, fresh, live `release` on `estop/release`, the operator's
-right, unlatches: `nodestate.EstopLatch`); `drive_error`; `handler_error` (a bug, counted
-as `internal_error`).
+`session_changed`; `broker_lost`; `estop` (anything on `estop` latches, saved before the stop
+is published; only a valid, fresh, live `release` on `estop/release`, the operator's right,
+unlatches: `nodestate.EstopLatch`); `drive_error`; `handler_error` (a bug: `internal_error`).
 
-It starts stopped (latched, after a restart that was) and moves only on a fresh, valid,
-live command of the session in force; with a state file a restart retires every earlier
-session. Retained commands and sim messages are refused; the limits bound the command and
-what the virtual mower executes. Rejections are counted by reason (in every state) and
-logged at most once a second per reason. Modes: `lockstep`, a simulation step and a state
-per command (`lockstep`); `realtime`, physics and a state at 5 Hz on a drift-free timer.
+It starts stopped (latched, after a restart that was) and moves only on a fresh, valid, live
+command of the session in force; with a state file a restart retires every earlier session.
+Retained commands and sim messages are refused; the limits bound the command and what the
+virtual mower executes. Rejections are counted by reason (in every state) and logged at most
+once a second per reason. Modes: `lockstep`, a simulation step and a state per command;
+`realtime`, physics and a state at 5 Hz on a drift-free timer.
 """
 
 from __future__ import annotations
@@ -29,7 +28,7 @@ from collections import Counter, deque
 
 from mowerlib.mqtt import schema
 from mowerlib.mqtt.commands import CommandValidator, SessionTable
-from mowerlib.mqtt.drive import MotorDriver, SimulatedDrive, make_simulated_mower
+from mowerlib.mqtt.drive import MotorDriver, SimulatedDrive, make_sim_plant, make_simulated_mower
 from mowerlib.mqtt.nodeconfig import MODES, MowerNodeConfig, NodeEvent
 from mowerlib.mqtt.nodestate import EstopLatch, NodeStateFile, PersistedState
 from mowerlib.mqtt.schema import Rejected, Topics
@@ -75,8 +74,7 @@ class MowerNode:
             raise TypeError(f"drive must have set_velocity(v, ω) and stop(); got {drive!r}")
         self.drive = drive
         self.lock = threading.RLock()
-        self.accepted = 0
-        self.clamped = 0
+        self.accepted = self.clamped = 0
         self.rejected: Counter[str] = Counter()
         self.events: deque[NodeEvent] = deque(maxlen=20000)  # see history()
         self.callback_errors: list[Exception] = []
@@ -270,7 +268,7 @@ class MowerNode:
         try:
             if retained:
                 raise Rejected("retained", "a retained sim message is never applied")
-            msg = schema.parse_sim(payload, self.config.max_payload_bytes)
+            msg = schema.parse_sim(payload, 4 * self.config.max_payload_bytes)
             self.sessions.check(msg.session)
             self.validator.check_age(msg.sent_at)
             if not isinstance(self.drive, SimulatedDrive):
@@ -279,9 +277,11 @@ class MowerNode:
             self._reject(exc, topic)
             return
         if isinstance(msg, schema.SimReset):
-            mower = make_simulated_mower(msg.pose, msg.reality, msg.seed, self.config.dt_s,
-                                         limit=self.config.limits.clamp_pair)  # fmt: skip
-            self.drive.reset(mower)
+            try:  # a world it cannot build is refused
+                plant = make_sim_plant(msg, self.config.dt_s, self.config.limits.clamp_pair)
+            except ValueError as exc:
+                return self._reject(Rejected("bad_value", f"sim reset: {exc}"[:200]), topic)
+            self.drive.reset(plant)
             self.trial = msg.trial
             self.stopped, self.stop_reason = True, "reset"
             self._published_steps = len(self.drive.trajectory)
@@ -299,8 +299,7 @@ class MowerNode:
                 return  # the session in force, announced again (a reconnect)
         except Rejected as exc:
             self._reject(exc, topic)
-            # the controller user has one connection: whatever announced this, the session
-            # in force is not driving any more
+            # the controller user has one connection: the session in force drives no more
             if not self.stopped:
                 self._stop("session_changed")
             return
@@ -375,11 +374,12 @@ class MowerNode:
         session, seq, sent_at = self.applied
         charging = (_CONTACT.closed(pose) if isinstance(self.drive, SimulatedDrive) and pose
                     else bool(getattr(self.drive, "charging", False)))  # a charger's report
+        latest = trajectory is not None and step == len(trajectory) - 1
         state = schema.State(
             self.config.mower_id, self.state_seq, time.time(), self.config.mode, event,
             self.trial, step, pose, held[0], held[1], self.stopped, self.stop_reason,
             self.estop, charging, session, seq, sent_at, self.accepted, self.clamped,
-            dict(self.rejected),
+            dict(self.rejected), getattr(self.drive, "body", None) if latest else None,
         )  # fmt: skip
         self.state_seq += 1
         if self.client is not None and self.connected.is_set():

@@ -62,7 +62,9 @@ from mowerlib.mqtt.wire import (
     _ident_or_empty,
     _integer,
     _number,
+    _numbers_or_none,
     _parse,
+    _plain_object_or_none,
     _pose,
     _pose_or_none,
     _reality,
@@ -207,6 +209,7 @@ class State:
     accepted: int
     clamped: int
     rejected: dict[str, int]
+    body: tuple[float, ...] | None = None  # a MuJoCo mower's qpos after this step (to render)
 
 
 _STATE = {
@@ -218,11 +221,12 @@ _STATE = {
     "charging": _flag,
     "applied_session": _text, "applied_seq": lambda n, v: _integer(n, v, -1),
     "applied_sent_at": _number, "accepted": _integer, "clamped": _integer, "rejected": _counts,
+    "body": _numbers_or_none,
 }  # fmt: skip
 
 
 def parse_state(payload, max_bytes: int = 4 * MAX_PAYLOAD_BYTES) -> State:
-    return _parse(State, _STATE, payload, max_bytes, "state")
+    return _parse(State, _STATE, payload, max_bytes, "state", optional=("body",))
 
 
 @dataclass(frozen=True)
@@ -273,6 +277,8 @@ class SimReset:
     pose: tuple[float, float, float]  # X m, Y m, θ rad
     seed: int | list[int]
     reality: Any  # mowerlib.reality.RealityConfig (the schema does not import the simulator)
+    world: dict | None = None  # None: the kinematic `SimulatedMower`; else the MuJoCo world's
+    # configuration (`mowerlib.world.mujoco.remote.world_message`), the node's plant then
 
 
 @dataclass(frozen=True)
@@ -287,14 +293,17 @@ class SimStop:
 
 _SIM_COMMON = {"op": _choice("reset", "stop"), "session": _ident, "trial": _integer,
                "sent_at": _number}  # fmt: skip
-_SIM_RESET = {**_SIM_COMMON, "pose": _pose, "seed": _seed, "reality": _reality}
+_SIM_RESET = {**_SIM_COMMON, "pose": _pose, "seed": _seed, "reality": _reality,
+              "world": _plain_object_or_none}  # fmt: skip
 
 
-def parse_sim(payload, max_bytes: int = MAX_PAYLOAD_BYTES) -> SimReset | SimStop:
+def parse_sim(payload, max_bytes: int = 4 * MAX_PAYLOAD_BYTES) -> SimReset | SimStop:
+    """A sim reset or stop (a reset with a world's configuration runs to ~2 KB)."""
     obj = decode_object(payload, max_bytes)
     op = obj.get("op")
     if op == "reset":
         checks, cls = _SIM_RESET, SimReset
+        obj.setdefault("world", None)
     elif op == "stop":
         checks, cls = _SIM_COMMON, SimStop
     else:

@@ -190,6 +190,39 @@ def _reality(name: str, value: Any):
         raise Rejected("bad_value", f"{name}: {exc}") from None
 
 
+def _plain_object_or_none(name: str, value: Any, depth: int = 0) -> dict | None:
+    """None, or an object of at most 64 fields whose values are numbers, flags, short text,
+    lists of numbers or (one level down) such objects: a world's configuration (a sim reset's
+    `world`; the node builds and checks the dataclasses it names)."""
+    if value is None and depth == 0:
+        return None
+    if not isinstance(value, dict) or len(value) > 64:
+        raise Rejected("bad_type", f"{name} must be an object of at most 64 fields")
+    out: dict[str, Any] = {}
+    for key, item in value.items():
+        field = f"{name}.{_text(f'{name} key', key)}"
+        if isinstance(item, dict) and depth == 0:
+            out[key] = _plain_object_or_none(field, item, 1)
+        elif isinstance(item, list):
+            if len(item) > 16:
+                raise Rejected("bad_value", f"{field} must list at most 16 numbers")
+            out[key] = [_number(f"{field}[{i}]", v) for i, v in enumerate(item)]
+        elif isinstance(item, bool) or isinstance(item, str):
+            out[key] = _flag(field, item) if isinstance(item, bool) else _text(field, item)
+        else:
+            out[key] = _number(field, item)
+    return out
+
+
+def _numbers_or_none(name: str, value: Any) -> tuple[float, ...] | None:
+    """None, or a list of at most 64 finite numbers (a MuJoCo body's generalized positions)."""
+    if value is None:
+        return None
+    if not isinstance(value, list) or len(value) > 64:
+        raise Rejected("bad_type", f"{name} must be a list of at most 64 numbers, or null")
+    return tuple(_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
 def _counts(name: str, value: Any) -> dict[str, int]:
     if not isinstance(value, dict):
         raise Rejected("bad_type", f"{name} must be an object of counts")
@@ -268,7 +301,12 @@ def encode(message: Any) -> bytes:
     return json.dumps(data, separators=(",", ":"), allow_nan=False).encode()
 
 
-def _parse(cls, checks: dict[str, Callable], payload, max_bytes: int, what: str):
+def _parse(cls, checks: dict[str, Callable], payload, max_bytes: int, what: str,
+           optional: tuple[str, ...] = ()):  # fmt: skip
+    """A message of `cls`: exactly `checks`' fields, each checked; those in `optional` may
+    be left out (null)."""
     obj = decode_object(payload, max_bytes)
+    for name in optional:
+        obj.setdefault(name, None)
     _exact_fields(obj, {"schema", *checks}, what)
     return cls(**{name: check(name, obj[name]) for name, check in checks.items()})

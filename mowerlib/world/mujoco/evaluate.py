@@ -24,16 +24,18 @@ __all__ = ["mujoco_setup", "evaluate_in_mujoco", "evaluate_cli"]
 def mujoco_setup(
     detector=None, reality: str = "default", bumps_m: float = 0.0,
     control: ControlConfig | None = None, scene: SceneConfig | None = None,
-    install=None, camera=None,
+    install=None, camera=None, transport: str = "inproc", broker: str | None = None,
 ) -> MujocoSetup:  # fmt: skip
     """The setup of a MuJoCo evaluation: flat ground, or bumps of `bumps_m` peak height;
     `install` / `camera`: the camera as installed and what the software knows of it (as
-    `LoopSetup`'s, `GeometryConfig`s)."""
+    `LoopSetup`'s, `GeometryConfig`s); `transport="mqtt"`: the mower node hosts the physics,
+    through a private Mosquitto (or the lockstep node at `broker`)."""
     world = MujocoWorldConfig(bumps_amplitude_m=bumps_m)
     control = control or ControlConfig(assumed_latency_steps=world.command_latency_steps)
     return MujocoSetup(detector=detector, reality=load_reality(reality), control=control,
                        install=install, camera=camera, world=world,
-                       scene=scene or SceneConfig())  # fmt: skip
+                       scene=scene or SceneConfig(), transport=transport,
+                       broker=broker)  # fmt: skip
 
 
 def evaluate_in_mujoco(
@@ -75,8 +77,6 @@ def evaluate_in_mujoco(
 
 def evaluate_cli(args) -> int:
     """The `--world mujoco` branch of `mowerlib evaluate` (its arguments as parsed)."""
-    if args.transport != "inproc":
-        raise ValueError("--world mujoco runs in process only (--transport inproc)")
     install = camera = None
     if getattr(args, "install", None) or getattr(args, "camera_file", None):
         from mowerlib.control.calibration import apply_install, load_camera_file
@@ -85,7 +85,8 @@ def evaluate_cli(args) -> int:
         install = apply_install(GeometryConfig(), args.install) if args.install else None
         camera = load_camera_file(args.camera_file) if args.camera_file else None
     setup = mujoco_setup(args.detector, args.reality, args.bumps_m, install=install,
-                         camera=camera)  # fmt: skip
+                         camera=camera, transport=args.transport,
+                         broker=getattr(args, "broker", None))  # fmt: skip
     summary = evaluate_in_mujoco(setup, args.out, agent=args.agent, controller=args.controller,
                                  protocol=args.protocol, seed=args.seed, n_trials=args.n,
                                  label=args.label or "")  # fmt: skip

@@ -11,7 +11,9 @@ What the world takes from the reality model: the camera's mounting error (drawn 
 run, as for the "loop" runner) and the sensor noise on the frames. What it does not: gain
 error, velocity and heading-rate noise, the deadband and the latency are the kinematic
 plant's stand-ins for what MuJoCo's physics and `MujocoWorldConfig.command_latency_steps`
-model here. Only the in-process transport runs in this world (see the README).
+model here. Over MQTT (`transport="mqtt"`) the lockstep mower node hosts the same
+`MujocoMower` and reports its body with each state; the camera renders the reported body
+(`mowerlib.world.mujoco.remote`), and the trials are those of the in-process run.
 """
 
 from __future__ import annotations
@@ -24,11 +26,12 @@ from typing import Any
 
 from mowerlib.control import ControlLoop, run_closed_loop
 from mowerlib.evaluate.metrics import TrialResult
-from mowerlib.evaluate.runners import RUNNERS, LoopSetup, installed_camera
+from mowerlib.evaluate.runners import RUNNERS, LoopSetup, _lockstep_rig, installed_camera
 from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig
 from mowerlib.world.mujoco.model import build_model
 from mowerlib.world.mujoco.plant import MujocoMower
+from mowerlib.world.mujoco.remote import RemoteBody, world_message
 
 __all__ = ["MujocoSetup", "run_mujoco", "describe_mujoco"]
 
@@ -43,13 +46,6 @@ class MujocoSetup(LoopSetup):
     world: MujocoWorldConfig = field(default_factory=MujocoWorldConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if self.transport != "inproc":
-            raise ValueError(
-                f"the MuJoCo world runs in process only, got transport {self.transport!r}; "
-                "over MQTT the mower node would have to host the MuJoCo plant (see the README)"
-            )
 
 
 class _PolicyFunction:
@@ -83,28 +79,38 @@ def run_mujoco(
     camera = StationCamera(scene) if detector is not None else None
     control = dataclasses.replace(loop_setup.control, max_steps=max_steps, dt_s=docking.dt_s)
     target_y = float(geometry.target_pose[1])
+    world = world_message(installed, setup.world, setup.scene)
     results = []
     try:
-        for t in trials:
-            start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-            loop = ControlLoop(policy, docking.action_array, geometry, detector, control,
-                               training)  # fmt: skip
-            mower = MujocoMower(start, scene)
-            if camera is not None:
-                sensor = MujocoCamera(camera, mower, reality.image_noise_sigma, seed=t.seed)
-            else:
-                from mowerlib.sim.sensors import TruthReader
-
-                sensor = TruthReader(installed, reality, seed=t.seed)
-            out = run_closed_loop(loop, mower, sensor)
-            x, y, th = out.final_pose
-            moves = out.steps - 1  # frames seen, less the last one that decided the stop
-            end = _LOOP_ENDS.get(out.reason, out.reason)
-            results.append(TrialResult(t, x, y, math.degrees(th), moves, end, target_y))
+        with _lockstep_rig(loop_setup) as rig:
+            for t in trials:
+                start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
+                loop = ControlLoop(policy, docking.action_array, geometry, detector, control,
+                                   training)  # fmt: skip
+                if rig is None:
+                    mower = body = MujocoMower(start, scene)
+                else:  # the node's MuJoCo mower; the camera renders the body it reports
+                    mower = rig.plant(start, reality, t.seed, world)
+                    body = RemoteBody(scene, mower)
+                out = run_closed_loop(loop, mower, _sensor(camera, body, installed, reality, t))
+                x, y, th = out.final_pose
+                moves = out.steps - 1  # frames seen, less the last one that decided the stop
+                end = _LOOP_ENDS.get(out.reason, out.reason)
+                results.append(TrialResult(t, x, y, math.degrees(th), moves, end, target_y))
     finally:
         if camera is not None:
             camera.close()
     return results
+
+
+def _sensor(camera, body, installed, reality, trial):
+    """The frames of `body` (the detector in the loop), or the installed camera's perfect
+    readings of the plant's pose."""
+    if camera is not None:
+        return MujocoCamera(camera, body, reality.image_noise_sigma, seed=trial.seed)
+    from mowerlib.sim.sensors import TruthReader
+
+    return TruthReader(installed, reality, seed=trial.seed)
 
 
 def describe_mujoco(setup: MujocoSetup) -> dict:

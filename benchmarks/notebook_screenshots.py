@@ -41,7 +41,8 @@ def start_lab(port: int, token: str) -> subprocess.Popen:
     lab = subprocess.Popen(
         [sys.executable, "-m", "jupyterlab", "--no-browser", "--ip=127.0.0.1",
          f"--port={port}", f"--IdentityProvider.token={token}",
-         f"--ServerApp.root_dir={ROOT}", "--ServerApp.port_retries=0"],
+         f"--ServerApp.root_dir={ROOT}", "--ServerApp.port_retries=0",
+         *(["--allow-root"] if os.geteuid() == 0 else [])],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
@@ -81,6 +82,9 @@ def shoot(port: int, token: str, notebooks: list[Path], out: Path, chromium: str
             page.goto(f"http://127.0.0.1:{port}/lab/tree/{rel}?token={token}&reset")
             page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=60_000)
             page.wait_for_timeout(3000)  # outputs and MathJax settle
+            no = page.locator(".jp-Notification-Toast button", has_text="No")
+            if no.count():  # "notified about official Jupyter news?": not in the pictures
+                no.first.click()
             scroller = page.locator(".jp-WindowedPanel-outer").first
             for k in range(screens):
                 path = out / f"{nb.stem}-{k}.png"

@@ -1,0 +1,86 @@
+"""Tuning a control-loop default on random starts from validation seeds (never the paper90
+grid, never the MuJoCo world): each value of one `ControlConfig` field, the rest at their
+defaults, through the closed loop with the field detector and the default reality model.
+
+    python benchmarks/tuning/loop.py --field slow_zone_m --values none 0 0.04 0.08 0.12 \
+        --json results/tuning/slow_zone_m.json
+
+`none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value and
+seed: the success rate and Table I of `--n` starts of the `random` protocol (the paper's
+start box); the record keeps every seed's figures and their mean, and names the protocol and
+the seeds, so the default's docstring can cite it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+import numpy as np
+
+from mowerlib.control import ControlConfig
+from mowerlib.detect.infer import MarkerDetector
+from mowerlib.evaluate import LoopSetup, evaluate_agent
+from mowerlib.reality import REALITY_PRESETS
+from mowerlib.results import write_json_atomic
+
+VALIDATION_SEEDS = (11, 12, 13)  # the tuning seeds: not the run seed 0 of the reported tables
+
+
+def _value(text: str):
+    if text.lower() == "none":
+        return None
+    number = float(text)
+    return int(number) if number.is_integer() and "." not in text else number
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--field", required=True, help="a ControlConfig field")
+    parser.add_argument("--values", nargs="+", required=True)
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(VALIDATION_SEEDS))
+    parser.add_argument("--n", type=int, default=100, help="random starts per seed")
+    parser.add_argument("--protocol", default="random", choices=["random", "random-wide"])
+    parser.add_argument("--agent", default="results/agent.pt")
+    parser.add_argument("--detector", default="results/detector-field.pt")
+    parser.add_argument("--json", required=True)
+    args = parser.parse_args()
+    fields = {f.name for f in dataclasses.fields(ControlConfig)}
+    if args.field not in fields:
+        parser.error(f"--field must be a ControlConfig field, one of {sorted(fields)}; got "
+                     f"{args.field!r}")  # fmt: skip
+    reality = REALITY_PRESETS["default"]
+    detector = MarkerDetector.load(args.detector)
+    base = ControlConfig(assumed_latency_steps=reality.latency_steps)
+    rows = []
+    for text in args.values:
+        value = _value(text)
+        control = dataclasses.replace(base, **{args.field: value})
+        per_seed = []
+        t0 = time.perf_counter()
+        for seed in args.seeds:
+            setup = LoopSetup(detector=detector, style="field", reality=reality, control=control)
+            s = evaluate_agent(args.agent, args.protocol, seed=seed, setup=setup, n_trials=args.n)
+            per_seed.append({"seed": seed, "success_rate": s["success_rate"],
+                             "table1": s["table1"]})  # fmt: skip
+        mean = {row: {col: float(np.mean([p["table1"][row][col] for p in per_seed]))
+                      for col in ("x_cm", "y_cm", "theta_deg")}
+                for row in ("max_abs", "mae", "rmse")}  # fmt: skip
+        rows.append({"value": value, "per_seed": per_seed, "mean_table1": mean,
+                     "mean_success_rate": float(np.mean([p["success_rate"] for p in per_seed])),
+                     "seconds": round(time.perf_counter() - t0, 1)})  # fmt: skip
+        print(f"{args.field} = {value!r:>6}: success {rows[-1]['mean_success_rate']:.3f}, MAE X "
+              f"{mean['mae']['x_cm']:.3f} cm, θ {mean['mae']['theta_deg']:.3f}°; max θ "
+              f"{mean['max_abs']['theta_deg']:.2f}° (mean over seeds {args.seeds})", flush=True)
+    write_json_atomic(args.json, {
+        "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
+        "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
+        "agent": args.agent, "detector": args.detector, "reality": "default",
+        "default": getattr(ControlConfig(), args.field), "rows": rows})  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -14,6 +14,7 @@ from mowerlib.detect.labels import LabelError, load_split, read_labels_by_name
 from mowerlib.detect.prelabel import prelabel_folder, propose_photos, score_proposals
 from mowerlib.detect.train import DetectorTrainConfig, train_detector
 from mowerlib.results import PROJECT_ROOT
+from mowerlib.sim.daylight import DAYTIME
 from mowerlib.sim.field import FieldStyleConfig
 
 WEIGHTS = PROJECT_ROOT / "results" / "detector-field.pt"
@@ -23,7 +24,9 @@ W, H = 1280, 720
 @pytest.fixture(scope="module")
 def reviewed(tmp_path_factory):
     root = tmp_path_factory.mktemp("photos")
-    photos = make_field_photos(6, root / "photos", seed=11, style=FieldStyleConfig(n_textures=2))
+    # photos of a yard in daylight (the round trip is about boxes, not the light of dusk)
+    style = FieldStyleConfig(n_textures=2, daylight=DAYTIME)
+    photos = make_field_photos(6, root / "photos", seed=11, style=style)
     summary = prelabel_folder(root / "photos", root / "review", WEIGHTS)
     return root, photos, summary
 

@@ -189,5 +189,5 @@ def test_the_shipped_specs_load_and_the_robustness_cases_are_the_factors(monkeyp
     assert cases == {(f, lv) for f, spec in FACTORS.items() for lv in spec["levels"]}
     assert len(robust.points()) == 2 * len(cases)  # × the two controllers
     assert Path(robust.params["evaluate"]["agent"]) == AGENT  # resolved from the start folder
-    assert specs["multiseed"].stages == ("detector", "agent", "evaluate")
+    assert specs["multiseed"].stages == ("detector", "agent", "perfect", "evaluate")
     assert len(specs["multiseed"].points()) >= 5

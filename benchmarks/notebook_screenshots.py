@@ -82,9 +82,10 @@ def shoot(port: int, token: str, notebooks: list[Path], out: Path, chromium: str
             page.goto(f"http://127.0.0.1:{port}/lab/tree/{rel}?token={token}&reset")
             page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=60_000)
             page.wait_for_timeout(3000)  # outputs and MathJax settle
-            no = page.locator(".jp-Notification-Toast button", has_text="No")
+            no = page.get_by_role("button", name="No", exact=True)
             if no.count():  # "notified about official Jupyter news?": not in the pictures
                 no.first.click()
+                page.wait_for_timeout(500)
             scroller = page.locator(".jp-WindowedPanel-outer").first
             for k in range(screens):
                 path = out / f"{nb.stem}-{k}.png"

@@ -74,11 +74,13 @@ def main() -> int:
         print(f"{args.field} = {value!r:>6}: success {rows[-1]['mean_success_rate']:.3f}, MAE X "
               f"{mean['mae']['x_cm']:.3f} cm, θ {mean['mae']['theta_deg']:.3f}°; max θ "
               f"{mean['max_abs']['theta_deg']:.2f}° (mean over seeds {args.seeds})", flush=True)
-    write_json_atomic(args.json, {
-        "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
-        "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
-        "agent": args.agent, "detector": args.detector, "reality": "default",
-        "default": getattr(ControlConfig(), args.field), "rows": rows})  # fmt: skip
+        # after every value: a long study cut short keeps what it measured
+        write_json_atomic(args.json, {
+            "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
+            "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
+            "agent": args.agent, "detector": args.detector, "reality": "default",
+            "default": getattr(ControlConfig(), args.field), "rows": rows,
+            "complete": len(rows) == len(args.values)})  # fmt: skip
     return 0
 
 

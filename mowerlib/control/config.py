@@ -27,9 +27,11 @@ class ControlConfig:
     # slow zone (`SlowZone`)
     slow_zone_m: float | None = 0.08  # within this of the line only the slowest speed; None:
     # one step at the fastest speed (its overshoot is what the slow zone avoids); 0 disables.
-    # 0.08 m, tuned on random starts (3 × 150, seeds 11–13; never the 90-trial grid) with the
-    # field detector and the default reality: MAE θ 0.48 / 0.43 / 0.52° against 0.61 / 0.51 /
-    # 0.60° for one fastest step, MAE X unchanged (0.21 / 0.37 / 0.57 cm), 0.12 m worse
+    # 0.08 m, on random starts (never the 90-trial grid): results/tuning/slow_zone_m.json
+    # (benchmarks/tuning/loop.py, 3 × 100 starts, seeds 11–13, field detector, default
+    # reality; means over seeds): MAE θ 0.698° against 0.831° for one fastest step (None,
+    # and 0.04 m, the same trials) and 0.982° with none (0); 0.12 m is as good on θ (0.682°,
+    # max 9.67° against 9.99°) and worse on X (0.411 against 0.399 cm): kept at 0.08
     slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
     # prediction past the latency, for the policy
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency

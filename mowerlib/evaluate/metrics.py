@@ -122,6 +122,6 @@ def distinct_trials(results: list[TrialResult]) -> int:
     """How many trials differ in their start or final pose: the paper90 grid's repeats in
     the training env (no per-trial randomness) are bit-identical, so 90 trials there are 45
     distinct ones, twice; through the reality model each repeat is a draw of its own."""
-    keys = {(r.row()["start_x_m"], r.row()["start_y_m"], r.row()["start_theta_deg"],
+    keys = {(r.trial.start_x_m, r.trial.start_y_m, r.trial.start_theta_deg,
              r.final_x_m, r.final_y_m, r.final_theta_deg) for r in results}  # fmt: skip
     return len(keys)

@@ -105,6 +105,12 @@ class MujocoMower:
         return (x, y, math.atan2(-float(fwd[0]), float(fwd[1])))
 
     @property
+    def body(self) -> list[float]:
+        """The generalized positions (qpos): what a frame of this mower depends on (the
+        mower node reports them over MQTT, `mowerlib.world.mujoco.remote`)."""
+        return self.data.qpos.tolist()
+
+    @property
     def speeds(self) -> tuple[float, float]:
         """Planar speed (m/s) of the body origin and yaw rate (rad/s), from the free joint."""
         v = self.scene.free_qvel

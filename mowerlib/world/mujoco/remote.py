@@ -69,25 +69,11 @@ def scene_from_message(world: dict):
     return _SCENES[key]
 
 
-class _ReportingMower:
-    """`MujocoMower` with `body`: its generalized positions, for the state messages."""
-
-    def __init__(self, mower) -> None:
-        self._mower = mower
-
-    def __getattr__(self, name):
-        return getattr(self._mower, name)
-
-    @property
-    def body(self) -> list[float]:
-        return self._mower.data.qpos.tolist()
-
-
 def node_plant(world: dict, pose):
     """The node's plant for a sim reset with a MuJoCo `world`, at `pose` (X m, Y m, θ rad)."""
     from mowerlib.world.mujoco.plant import MujocoMower
 
-    return _ReportingMower(MujocoMower(tuple(float(p) for p in pose), scene_from_message(world)))
+    return MujocoMower(tuple(float(p) for p in pose), scene_from_message(world))
 
 
 class RemoteBody:

@@ -13,10 +13,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
+from pathlib import Path
 
+import mowerlib
 from mowerlib.results import write_json_atomic
 from mowerlib.sweep import SweepSpec, load_spec, run_sweep
 
@@ -27,41 +30,75 @@ def main() -> int:
     parser.add_argument("--cases", type=int, default=None, help="only the first N cases")
     parser.add_argument("--num-cpus", type=int, default=os.cpu_count())
     parser.add_argument("--json", default="results/benchmarks/sweep_speedup.json")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="alternate sequential and Ray this many times (the host's speed "
+        "drifts; each round is a pair run back to back)",
+    )
     args = parser.parse_args()
     spec = load_spec(args.spec)
     if args.cases is not None and "cases" in spec.grid:
-        spec = SweepSpec(spec.name, spec.stages, {**spec.grid,
-                                                  "cases": spec.grid["cases"][: args.cases]},
-                         spec.params, spec.resources, spec.max_retries, spec.aggregate)
+        spec = SweepSpec(
+            spec.name,
+            spec.stages,
+            {**spec.grid, "cases": spec.grid["cases"][: args.cases]},
+            spec.params,
+            spec.resources,
+            spec.max_retries,
+            spec.aggregate,
+        )
+    rounds = []
+    for k in range(args.rounds):
+        runs = one_round(spec, args.num_cpus)
+        runs["speedup"] = round(runs["sequential"]["wall_clock_s"] / runs["ray"]["wall_clock_s"], 2)
+        print(f"round {k + 1}: speed-up {runs['speedup']:.2f}×", flush=True)
+        rounds.append(runs)
+    seq = sorted(r["sequential"]["wall_clock_s"] for r in rounds)
+    ray = sorted(r["ray"]["wall_clock_s"] for r in rounds)
+    speedup = statistics.median(seq) / statistics.median(ray)
+    record = {
+        "what": "the same sweep sequentially and on a local Ray, alternating",
+        "command": "python benchmarks/sweep_speedup.py " + " ".join(sys.argv[1:]),
+        "spec": args.spec, "points": len(spec.points()), "num_cpus": args.num_cpus,
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+        "mowerlib": str(Path(mowerlib.__file__).parent),
+        "rounds": rounds,
+        "speedup": round(speedup, 2), "speedup_is": "median sequential / median Ray wall clock",
+        "speedup_per_round": [r["speedup"] for r in rounds], "target": 1.7,
+    }  # fmt: skip
+    write_json_atomic(args.json, record)
+    print(
+        f"speed-up {speedup:.2f}× on {args.num_cpus} CPUs (median of {args.rounds}); "
+        f"wrote {args.json}"
+    )
+    return 0
+
+
+def one_round(spec: SweepSpec, num_cpus: int) -> dict:
     runs = {}
     for mode in ("sequential", "ray"):
         with tempfile.TemporaryDirectory(prefix=f"sweep-{mode}-") as out:
             load0 = os.getloadavg()[0]
             t0 = time.perf_counter()
-            summary = run_sweep(spec, out, num_cpus=args.num_cpus,
-                                sequential=mode == "sequential", progress=False)
+            summary = run_sweep(
+                spec, out, num_cpus=num_cpus, sequential=mode == "sequential", progress=False
+            )
             seconds = [r["seconds"] for r in summary["per_task"] if r["seconds"]]
-            runs[mode] = {"wall_clock_s": round(time.perf_counter() - t0, 1),
-                          "tasks": summary["tasks"], "finished": summary["finished"],
-                          "failed": summary["failed"],
-                          # the tasks' own time: what the wall clock would be without
-                          # scheduling, start-up and the machine's other work
-                          "task_seconds_sum": round(sum(seconds), 1),
-                          "task_seconds_max": round(max(seconds), 1),
-                          "load_average_1min": [round(load0, 2),
-                                                round(os.getloadavg()[0], 2)]}
+            runs[mode] = {
+                "wall_clock_s": round(time.perf_counter() - t0, 1),
+                "tasks": summary["tasks"],
+                "finished": summary["finished"],
+                "failed": summary["failed"],
+                # the tasks' own time: what the wall clock would be without
+                # scheduling, start-up and the machine's other work
+                "task_seconds_sum": round(sum(seconds), 1),
+                "task_seconds_max": round(max(seconds), 1),
+                "load_average_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
+            }
         print(f"{mode}: {runs[mode]}", flush=True)
-    speedup = runs["sequential"]["wall_clock_s"] / runs["ray"]["wall_clock_s"]
-    record = {
-        "what": "the same sweep sequentially and on a local Ray",
-        "command": "python benchmarks/sweep_speedup.py " + " ".join(sys.argv[1:]),
-        "spec": args.spec, "points": len(spec.points()), "num_cpus": args.num_cpus,
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-        "runs": runs, "speedup": round(speedup, 2), "target": 1.7,
-    }  # fmt: skip
-    write_json_atomic(args.json, record)
-    print(f"speed-up {speedup:.2f}× on {args.num_cpus} CPUs; wrote {args.json}")
-    return 0
+    return runs
 
 
 if __name__ == "__main__":

@@ -29,9 +29,7 @@ from mowerlib.evaluate import LoopSetup, evaluate_agent
 from mowerlib.reality import REALITY_PRESETS
 from mowerlib.results import write_json_atomic
 
-PLAIN = dict(stop_rule="paper", assumed_latency_steps=0, slow_zone_m=0.0,
-             compensate_latency=False, gate_residual_px=0.0, gate_jump_m=0.0,
-             gate_turn_deg=0.0, missing_marker="hold")  # fmt: skip
+PLAIN = dataclasses.asdict(ControlConfig.plain())
 DEFAULT = ControlConfig()
 REFINEMENTS = {
     "predictive stop": dict(stop_rule=DEFAULT.stop_rule, assumed_latency_steps=1),

@@ -110,10 +110,12 @@ def _cmd_detector_eval(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from mowerlib.agent import CurriculumConfig, train
+    from mowerlib.reality import load_reality
 
-    config = CurriculumConfig.for_run(
-        args.seed, num_envs=args.num_envs, phase_max_env_steps=args.phase_env_steps
-    )
+    reality = load_reality(args.train_reality) if args.train_reality else None
+    config = CurriculumConfig.for_run(args.seed, num_envs=args.num_envs,
+                                      phase_max_env_steps=args.phase_env_steps,
+                                      train_reality=reality)  # fmt: skip
     result = train(args.out, config, progress=not args.quiet)
     summary = result.summary()
     print(f"trained the curriculum in {summary.get('wall_s', float('nan')):.0f} s; "
@@ -121,14 +123,29 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _control(args: argparse.Namespace, reality):
+    """The loop's settings for the system it runs on: its latency; the policy fed readings
+    predicted past it, unless the agent was trained with the latency in its env (`auto`)."""
+    from mowerlib.control import ControlConfig
+
+    mode = args.latency_compensation
+    if mode == "auto":
+        trained = {}
+        if args.controller == "ddqn" and args.agent:
+            from mowerlib.agent import Policy
+
+            trained = Policy.load(args.agent).training_config.get("train_reality") or {}
+        mode = "off" if trained.get("latency_steps") else "on"
+    return ControlConfig(assumed_latency_steps=reality.latency_steps,
+                         compensate_latency=mode == "on")  # fmt: skip
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.world == "mujoco":  # the MuJoCo "hardware" world (issue 10)
         from mowerlib.world.mujoco.evaluate import evaluate_cli
 
         return evaluate_cli(args)
-    import dataclasses
 
-    from mowerlib.control import ControlConfig
     from mowerlib.evaluate import LoopSetup, evaluate_agent, evaluate_policy
     from mowerlib.reality import load_reality
 
@@ -152,8 +169,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from mowerlib.control.calibration import apply_install, load_camera_file
         from mowerlib.geometry import GeometryConfig
 
-        # the controller is configured for the latency of the system it runs on
-        control = ControlConfig(assumed_latency_steps=reality.latency_steps)
+        control = _control(args, reality)
         setup = LoopSetup(
             detector=args.detector, style=args.style, reality=reality, control=control,
             transport=args.transport, broker=args.broker,
@@ -162,7 +178,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         )  # fmt: skip
     label = args.label or ""
     if args.behaviour == "dock":
-        control = ControlConfig(assumed_latency_steps=reality.latency_steps)
+        control = _control(args, reality)
         summary = _evaluate_behaviour(args, setup or LoopSetup(reality=reality, control=control))
     elif args.controller == "ddqn":
         if args.agent is None:
@@ -174,8 +190,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from mowerlib.sim import DockingConfig
 
         docking = DockingConfig()
-        setup = setup or LoopSetup(reality=reality, control=dataclasses.replace(
-            ControlConfig(), assumed_latency_steps=reality.latency_steps))  # fmt: skip
+        setup = setup or LoopSetup(reality=reality, control=_control(args, reality))
         summary = evaluate_policy(PController(docking.action_array), args.protocol, args.out,
                                   seed=args.seed, docking_config=docking, runner="loop",
                                   setup=setup, n_trials=args.n, label=label,
@@ -294,6 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--phase-env-steps", type=int, default=None,
                     help="env-step budget of every phase (default: the config's)")  # fmt: skip
     tr.add_argument("--num-envs", type=int, default=None)
+    tr.add_argument("--train-reality", default=None,
+                    help="train with this reality model's actuation in the env (default | a "
+                         "JSON file); the loop then leaves latency compensation off")  # fmt: skip
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_cmd_train)
 
@@ -308,6 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--style", choices=["sim", "field"], default="field")
     ev.add_argument("--reality", default="ideal", help="ideal | default | a JSON file")
     ev.add_argument("--protocol", default="paper90", help="paper90 | random | random-wide")
+    ev.add_argument("--latency-compensation", choices=["auto", "on", "off"], default="auto",
+                    help="feed the policy readings predicted past the latency; auto: on, "
+                         "off for an agent trained with the latency (train --train-reality)")
     ev.add_argument("--n", type=int, default=None, help="number of starts (random protocols)")
     ev.add_argument("--transport", choices=["inproc", "mqtt"], default="inproc")
     ev.add_argument("--broker", default=None, help="HOST:PORT (mqtt; default: start one)")

@@ -56,3 +56,28 @@ def test_same_seed_same_dataset(dataset, tmp_path):
                  "--quiet"]) == 0  # fmt: skip
     for name in ("images/val/val_000001.png", "labels/train/train_000007.txt"):
         assert (again / name).read_bytes() == (dataset / name).read_bytes(), name
+
+
+
+def test_frames_are_lit_over_a_whole_day_dusk_darker_than_noon():
+    """The light of a whole day (`mowerlib.sim.daylight`): frames at dusk are darker than
+    in daytime, still labelled from the segmentation; a set sun lights nothing directly."""
+    from mowerlib.sim.daylight import DAYTIME, DUSK, WHOLE_DAY, draw_light
+    from mowerlib.world.mujoco.dataset import MujocoDatasetConfig, MujocoFrames
+
+    assert MujocoDatasetConfig().daylight == WHOLE_DAY
+    pose, brightness = (0.0, 0.6, 0.0), {}
+    for name, light in (("day", DAYTIME), ("dusk", DUSK)):
+        frames = MujocoFrames(config=MujocoDatasetConfig(daylight=light, leaf_probability=0.0))
+        try:
+            shots = []
+            for k in range(6):
+                shots.append(frames.render(pose, np.random.default_rng(k), 0))
+                sun = frames.scenes[0][0].model.light_diffuse[0]
+                set_sun = draw_light(np.random.default_rng(k), light).elevation_deg <= 0
+                assert (sun == 0).all() == set_sun, (name, k, sun)
+        finally:
+            frames.close()
+        assert all(present.all() for _, _, present in shots), name
+        brightness[name] = np.median([np.median(image) for image, _, _ in shots])
+    assert brightness["dusk"] < 0.6 * brightness["day"], brightness

@@ -50,6 +50,7 @@ from mowerlib.agent.trainer import (
 )
 from mowerlib.agent.validation import GreedyValidation
 from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig
+from mowerlib.reality import RealityConfig
 
 __all__ = [
     "CurriculumConfig",
@@ -110,6 +111,11 @@ class CurriculumConfig:
     field detector in the loop 90/90 for both but MAE 1.1 cm, 1.5° vs 0.23 cm, 0.48°"""
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     """the perturbation's levels when `perturb_readings`"""
+    train_reality: RealityConfig | None = None
+    """train (and validate the snapshots) with the reality model's actuation in the env:
+    latency, gain error, noise, deadband (`mowerlib.sim.actuation`). None: the paper's
+    simulator. An agent trained so has learned to act through the latency itself; run it
+    through a loop without latency compensation (`ControlConfig(compensate_latency=False)`)"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05
@@ -144,10 +150,11 @@ class CurriculumConfig:
         phase_max_env_steps: int | tuple[int, ...] | None = None,
         learning_starts: int | None = None,
         perturb_readings: bool = False,
+        train_reality: RealityConfig | None = None,
     ) -> CurriculumConfig:
         """The defaults with a run's overrides: `seed` seeds the env and the learner; None
         keeps a default; one `phase_max_env_steps` number applies to every phase."""
-        config = cls(seed=seed, perturb_readings=perturb_readings)
+        config = cls(seed=seed, perturb_readings=perturb_readings, train_reality=train_reality)
         dqn = dataclasses.replace(config.dqn, seed=seed)
         if learning_starts is not None:
             dqn = dataclasses.replace(dqn, learning_starts=int(learning_starts))

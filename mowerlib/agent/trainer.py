@@ -205,7 +205,8 @@ class CurriculumTrainer:
         self.callback, self.callback_every = callback, callback_every
         self.n = n = cfg.num_envs
         self.venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=cfg.max_episode_steps,
-                                          curriculum_phase=1, config=self.docking)  # fmt: skip
+                                          curriculum_phase=1, config=self.docking,
+                                          reality=cfg.train_reality)  # fmt: skip
         geometry = Geometry(self.docking.geometry)
         self.target_v = (float(geometry.target_readings[1]), float(geometry.target_readings[3]))
         self.target_y = float(geometry.target_pose[1])
@@ -233,6 +234,7 @@ class CurriculumTrainer:
                 [cfg.seed, 5],
                 cfg.max_episode_steps,
                 task=self.task,
+                reality=cfg.train_reality,
             )  # fmt: skip
             if cfg.select_best_policy
             else None

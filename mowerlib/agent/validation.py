@@ -6,6 +6,7 @@ import numpy as np
 
 from mowerlib.agent.dqn import DoubleDQN
 from mowerlib.core import SUCCESS_THETA_DEG, SUCCESS_X_M
+from mowerlib.reality import RealityConfig
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
 __all__ = ["GreedyValidation", "select_snapshot", "PRECISE_X_CM", "PRECISE_THETA_DEG"]
@@ -23,6 +24,8 @@ class GreedyValidation:
     which by default is wider than the task's (`task`'s, the paper's box): the docking rate
     counts every start, edges included, while the precision figures count the starts inside
     the task's box. Not the paper90 grid, which stays a held-out test. Readings are perfect.
+    With a `reality` (the training option), the env runs it, with the same draws in every
+    validation run, so snapshots are compared on one set of gain errors and noise.
     """
 
     def __init__(
@@ -32,6 +35,7 @@ class GreedyValidation:
         seed,
         max_episode_steps: int,
         task: DockingConfig | None = None,
+        reality: RealityConfig | None = None,
     ) -> None:
         rng = np.random.default_rng(seed)
         low, high = docking.start_low_high()
@@ -41,7 +45,10 @@ class GreedyValidation:
         poses[:, 2] = np.degrees(poses[:, 2])  # the env's pose option takes degrees
         self.poses = poses
         self.max_episode_steps = max_episode_steps
-        self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking)
+        self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking,
+                                          reality=reality)  # fmt: skip
+        # the actuation's draws, the same in every run (common random numbers)
+        self.reality_seed = int(rng.integers(2**31)) if reality is not None else None
         self.target_y = float(self.venv.geometry.target_pose[1])
         self._workspace: dict = {}
 
@@ -56,7 +63,7 @@ class GreedyValidation:
         reward's bonus zone (|u1|, |u2| < c1, which admits e.g. 1.8 cm with 3.3° together)
         the return no longer tells."""
         venv = self.venv
-        obs, _ = venv.reset(options={"pose": self.poses, "phase": phase})
+        obs, _ = venv.reset(seed=self.reality_seed, options={"pose": self.poses, "phase": phase})
         n = len(self.poses)
         total = np.zeros(n)
         final = np.zeros((n, 3))

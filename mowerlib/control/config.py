@@ -68,6 +68,16 @@ class ControlConfig:
                 f"missing_marker must be 'predict' or 'hold', got {self.missing_marker!r}"
             )
 
+    @classmethod
+    def plain(cls, **changes) -> ControlConfig:
+        """The paper's loop: stop when the observed Y reaches the line, no slow zone, the
+        policy fed the readings as they come (no latency compensation), no gate on
+        implausible readings, a missing marker held at its last reading; `changes` on top."""
+        fields = dict(stop_rule="paper", assumed_latency_steps=0, slow_zone_m=0.0,
+                      compensate_latency=False, gate_residual_px=0.0, gate_jump_m=0.0,
+                      gate_turn_deg=0.0, missing_marker="hold")  # fmt: skip
+        return cls(**{**fields, **changes})
+
 
 @dataclass
 class Decision:

@@ -34,6 +34,8 @@ from mowerlib.core import (
 )
 from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.geometry import Geometry
+from mowerlib.reality import RealityConfig
+from mowerlib.sim.actuation import VectorActuation
 from mowerlib.sim.env import check_pose_option
 
 __all__ = ["MowerDockingVectorEnv"]
@@ -45,6 +47,11 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
     `info` (arrays over sub-envs): `pose` (N, 3) true pose after the step (before autoreset),
     `readings` (N, 4), `reward_terms` (name → (N,)), `end_kind` (N,), `final_obs` (N, 12) and
     its mask `_final_obs`, `final_pose` (N, 3), `episode_steps` (N,) at the end.
+
+    `reality`, a training option: the mowers execute their commands through the reality
+    model's latency, gain error, noise and deadband (`mowerlib.sim.actuation`); the draws
+    come from the env's generator. None (the default) is the paper's simulator, step for
+    step the same as `MowerDockingEnv`.
     """
 
     metadata = {
@@ -60,6 +67,7 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         curriculum_phase: int = 1,
         config: DockingConfig | None = None,
         render_mode: str | None = None,
+        reality: RealityConfig | None = None,
     ) -> None:
         if not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -83,6 +91,13 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
             table[:, 0], table[:, 1], self.config.dt_s
         )
         self._n_actions = len(table)
+        self._v, self._w = table[:, 0].copy(), table[:, 1].copy()
+        if reality is not None and not isinstance(reality, RealityConfig):
+            raise ValueError(f"reality must be a RealityConfig or None, got {reality!r}")
+        self.reality = reality
+        self._actuation = (
+            VectorActuation(reality, self.num_envs, self.config.dt_s) if reality else None
+        )
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         size = OBSERVATION_SIZE
@@ -132,8 +147,11 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         actions = self._check_actions(actions)
         cfg = self.config
-        x, y, th = advance(self._x, self._y, self._th, self._chord[actions],
-                           self._half_turn[actions], self._turn[actions])  # fmt: skip
+        if self._actuation is None:
+            arc = self._chord[actions], self._half_turn[actions], self._turn[actions]
+        else:
+            arc = self._actuation.execute(self._v[actions], self._w[actions], self.np_random)
+        x, y, th = advance(self._x, self._y, self._th, *arc)
         planar, in_view = self._read_planar(x, y, th)  # (4, N) rows u1, v1, u2, v2; (N,)
         end_kind, _ = step_end(x, y, th, in_view, cfg, self._target_y)
         terminated = end_kind != EndKind.RUNNING
@@ -220,3 +238,5 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         self._x[idx], self._y[idx], self._th[idx] = pose[:, 0], pose[:, 1], pose[:, 2]
         self._hist[:, idx] = obs
         self._steps[idx] = 0
+        if self._actuation is not None:
+            self._actuation.restart(idx, self.np_random)

@@ -57,6 +57,8 @@ def stage_agent(point, params, inputs, out: Path) -> dict:
         argv += ["--phase-env-steps", params["phase_env_steps"]]
     if params.get("num_envs") is not None:
         argv += ["--num-envs", params["num_envs"]]
+    if params.get("train_reality") is not None:
+        argv += ["--train-reality", params["train_reality"]]
     _cli(argv)
     return {"agent": "agent.pt"}
 

@@ -3,7 +3,10 @@ YOLO layout as the other styles (images/{train,val,test}, labels/..., data.yaml,
 
 Poses come from the same mixture as the other styles (`mowerlib.detect.dataset.sample_poses`);
 the look varies per image: a ground texture from a bank (photographs and procedural, several
-seeds each), the sun's direction and strength, the ambient light, the body's colour, a small
+seeds each), the light of a whole day (the sun's elevation drawn as for the field frames,
+`mowerlib.sim.daylight`, from twilight to noon: a set sun lights nothing directly, and the
+camera's exposure, colour and gain follow the elevation), the sun's azimuth and strength,
+the ambient light, the body's colour, a small
 tilt of the body (uneven ground), a few clutter objects on the ground, sometimes a leaf lying
 on a marker (occlusion: the label is what is left visible, or absent when under half is),
 and sensor noise. Each split draws from its own child of the seed.
@@ -22,6 +25,7 @@ from tqdm.auto import tqdm
 from mowerlib.detect.dataset import DatasetConfig, sample_poses
 from mowerlib.detect.labels import SPLITS, split_counts, write_data_yaml, write_label_file
 from mowerlib.geometry import Geometry, GeometryConfig
+from mowerlib.sim.daylight import WHOLE_DAY, DaylightConfig, draw_light
 from mowerlib.world.mujoco.camera import StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig
 from mowerlib.world.mujoco.model import build_model, import_mujoco
@@ -37,7 +41,7 @@ TEXTURE_BANK = (("grass", 3), ("gravel", 2), ("brick", 1), ("noise", 2), ("check
 class MujocoDatasetConfig:
     """How much the look varies from image to image."""
 
-    sun_elevation_deg: tuple[float, float] = (25.0, 80.0)
+    daylight: DaylightConfig = WHOLE_DAY  # sun elevations: dusk and low sun included
     sun_intensity: tuple[float, float] = (0.4, 0.9)
     ambient: tuple[float, float] = (0.2, 0.5)
     tilt_deg: float = 2.0  # max roll and pitch of the body (bumps the trials drive over)
@@ -82,10 +86,13 @@ class MujocoFrames:
         cfg = self.config
         m = scene.model
         # light, colours
-        az, el = rng.uniform(0, 2 * math.pi), math.radians(rng.uniform(*cfg.sun_elevation_deg))
+        light = draw_light(rng, cfg.daylight)
+        az = rng.uniform(0, 2 * math.pi)
+        el = math.radians(max(light.elevation_deg, 1.0))  # below the horizon: no direct sun
         m.light_dir[0] = -np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az),
                                     math.sin(el)])  # fmt: skip
-        m.light_diffuse[0] = rng.uniform(*cfg.sun_intensity)
+        sun = rng.uniform(*cfg.sun_intensity)
+        m.light_diffuse[0] = sun if light.elevation_deg > 0 else 0.0
         m.vis.headlight.ambient[:] = rng.uniform(*cfg.ambient)
         m.geom_rgba[scene.chassis_geom, :3] = rng.uniform(0.05, 0.95, 3)
         m.geom_rgba[scene.marker_geoms[0], :3] = np.clip(
@@ -103,10 +110,11 @@ class MujocoFrames:
         mower.data.qpos[q + 3 : q + 7] = quat
         self._place_clutter(scene, mower, rng)
         self.mujoco.mj_kinematics(m, mower.data)
-        image = camera.rgb(mower.data)
-        sigma = rng.uniform(*cfg.image_noise_sigma)
+        image = light.apply(camera.rgb(mower.data).astype(np.float32))
+        sigma = rng.uniform(*cfg.image_noise_sigma) * light.noise_gain
         if sigma > 0:
-            image = np.clip(image + rng.normal(0, sigma, image.shape), 0, 255).astype(np.uint8)
+            image = image + rng.normal(0, sigma, image.shape)
+        image = np.clip(image, 0, 255).astype(np.uint8)
         boxes, present = camera.labels(mower.data)
         present &= self._visible_fraction(mower, boxes, camera) >= cfg.min_visible_fraction
         boxes[~present] = np.nan

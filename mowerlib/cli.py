@@ -110,12 +110,15 @@ def _cmd_detector_eval(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from mowerlib.agent import CurriculumConfig, train
+    from mowerlib.agent.curriculum import parse_settings
     from mowerlib.reality import load_reality
 
     reality = load_reality(args.train_reality) if args.train_reality else None
     config = CurriculumConfig.for_run(args.seed, num_envs=args.num_envs,
                                       phase_max_env_steps=args.phase_env_steps,
                                       train_reality=reality)  # fmt: skip
+    if args.set:
+        config = config.with_settings(parse_settings(args.set))
     result = train(args.out, config, progress=not args.quiet)
     summary = result.summary()
     print(f"trained the curriculum in {summary.get('wall_s', float('nan')):.0f} s; "
@@ -124,20 +127,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _control(args: argparse.Namespace, reality):
-    """The loop's settings for the system it runs on: its latency; the policy fed readings
-    predicted past it, unless the agent was trained with the latency in its env (`auto`)."""
-    from mowerlib.control import ControlConfig
+    from mowerlib.evaluate import control_for
 
-    mode = args.latency_compensation
-    if mode == "auto":
-        trained = {}
-        if args.controller == "ddqn" and args.agent:
-            from mowerlib.agent import Policy
-
-            trained = Policy.load(args.agent).training_config.get("train_reality") or {}
-        mode = "off" if trained.get("latency_steps") else "on"
-    return ControlConfig(assumed_latency_steps=reality.latency_steps,
-                         compensate_latency=mode == "on")  # fmt: skip
+    agent = args.agent if args.controller == "ddqn" else None
+    return control_for(agent, reality.latency_steps, args.latency_compensation)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -311,7 +304,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--num-envs", type=int, default=None)
     tr.add_argument("--train-reality", default=None,
                     help="train with this reality model's actuation in the env (default | a "
-                         "JSON file); the loop then leaves latency compensation off")  # fmt: skip
+                         "JSON file); the loop then leaves latency compensation off")
+    tr.add_argument("--set", action="append", metavar="NAME=VALUE",
+                    help="a CurriculumConfig setting (dqn.<field> for the learner's), the value "
+                         "as JSON; repeatable (tuning studies)")  # fmt: skip
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_cmd_train)
 

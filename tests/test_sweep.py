@@ -191,3 +191,18 @@ def test_the_shipped_specs_load_and_the_robustness_cases_are_the_factors(monkeyp
     assert Path(robust.params["evaluate"]["agent"]) == AGENT  # resolved from the start folder
     assert specs["multiseed"].stages == ("detector", "agent", "perfect", "evaluate")
     assert len(specs["multiseed"].points()) >= 5
+
+
+def test_the_agent_stage_passes_a_tuning_points_settings(monkeypatch, tmp_path):
+    from mowerlib.sweep import stages
+
+    seen = []
+    monkeypatch.setattr(stages, "_cli", lambda argv: seen.append([str(a) for a in argv]))
+    point = {"seed": 2, "set": {"dqn.tau": 0.005}}
+    stages.stage_agent(point, {"set": {"perturb_readings": True}, "train_reality": "default"},
+                       {}, tmp_path)  # fmt: skip
+    argv = seen[0]
+    assert argv[:2] == ["train", "--out"] and argv[argv.index("--seed") + 1] == "2"
+    assert argv[argv.index("--train-reality") + 1] == "default"
+    sets = [argv[i + 1] for i, a in enumerate(argv) if a == "--set"]
+    assert sets == ["perturb_readings=true", "dqn.tau=0.005"]

@@ -85,3 +85,23 @@ def test_an_agent_trained_with_reality_records_it_and_runs_without_compensation(
 def test_a_bad_reality_for_the_env_is_a_clear_error():
     with pytest.raises(ValueError, match="reality must be a RealityConfig or None, got 'default'"):
         MowerDockingVectorEnv(num_envs=2, reality="default")
+
+
+def test_train_set_changes_the_curriculum_and_rejects_unknown_names(tmp_path):
+    from mowerlib.agent import CurriculumConfig, Policy
+    from mowerlib.agent.curriculum import parse_settings
+
+    out = tmp_path / "agent.pt"
+    args = ["train", "--out", str(out), "--phase-env-steps", "64", "--num-envs", "8", "--quiet",
+            "--set", "dqn.tau=0.005", "--set", "start_x_m=null", "--set",
+            "select_best_policy=false"]  # fmt: skip
+    assert main(args) == 0
+    trained = Policy.load(out).training_config
+    assert trained["dqn"]["tau"] == 0.005 and trained["start_x_m"] is None
+    assert trained["select_best_policy"] is False
+    config = CurriculumConfig().with_settings(parse_settings(["start_y_m=[-0.2, 0.2]"]))
+    assert config.start_y_m == (-0.2, 0.2)
+    with pytest.raises(ValueError, match=r"unknown setting 'dqn.tauu'.*dqn.<field> \(.*tau"):
+        CurriculumConfig().with_settings({"dqn.tauu": 1})
+    with pytest.raises(ValueError, match="--set takes NAME=VALUE"):
+        parse_settings(["tau"])

@@ -25,7 +25,7 @@ import numpy as np
 
 from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig
-from mowerlib.evaluate import LoopSetup, run_protocol, success_rate, table1
+from mowerlib.evaluate import LoopSetup, control_for, run_protocol, success_rate, table1
 from mowerlib.reality import REALITY_PRESETS
 from mowerlib.results import write_json_atomic
 
@@ -33,11 +33,8 @@ VALIDATION_SEEDS = (11, 12, 13)  # the tuning seeds: not the run seeds of the re
 CELLS = [(row, col) for row in ("max_abs", "mae", "rmse") for col in ("x_cm", "y_cm", "theta_deg")]
 
 
-def loops(policy: Policy, latency: int) -> dict[str, ControlConfig]:
-    trained = policy.training_config.get("train_reality") or {}
-    compensate = not trained.get("latency_steps")
-    return {"default": ControlConfig(assumed_latency_steps=latency, compensate_latency=compensate),
-            "plain": ControlConfig.plain()}  # fmt: skip
+def loops(agent: str, latency: int) -> dict[str, ControlConfig]:
+    return {"default": control_for(agent, latency), "plain": ControlConfig.plain()}
 
 
 def one_checkpoint(pattern: str, seed: int) -> str:
@@ -64,7 +61,7 @@ def main() -> int:
         for agent_seed in args.agent_seeds:
             agent = one_checkpoint(pattern, agent_seed)
             policy = Policy.load(agent)
-            for loop, control in loops(policy, reality.latency_steps).items():
+            for loop, control in loops(agent, reality.latency_steps).items():
                 t0 = time.perf_counter()
                 per_seed = []
                 for seed in args.seeds:

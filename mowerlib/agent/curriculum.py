@@ -27,10 +27,12 @@ How the default thresholds were chosen: see `CurriculumConfig.phase_thresholds`.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
@@ -58,6 +60,7 @@ __all__ = [
     "CurriculumResult",
     "CurriculumTrainer",
     "train_curriculum",
+    "parse_settings",
     "plot_training_curves",
     "read_episode_log",
     "store_transitions",
@@ -168,6 +171,27 @@ class CurriculumConfig:
             changes["phase_max_env_steps"] = tuple(int(s) for s in steps)
         return dataclasses.replace(config, **changes)
 
+    def with_settings(self, settings: Mapping[str, Any]) -> CurriculumConfig:
+        """This config with `settings` changed, for tuning studies (`mowerlib train --set`):
+        a field's name, or `dqn.<field>` for the learner's; lists become tuples. An unknown
+        name is an error that lists the known ones."""
+        top = sorted({f.name for f in dataclasses.fields(self)} - {"dqn"})
+        learner = sorted(f.name for f in dataclasses.fields(DQNConfig))
+        changes: dict[str, Any] = {}
+        dqn_changes: dict[str, Any] = {}
+        for name, value in settings.items():
+            value = tuple(value) if isinstance(value, list) else value
+            if name.startswith("dqn.") and name[4:] in learner:
+                dqn_changes[name[4:]] = value
+            elif name in top:
+                changes[name] = value
+            else:
+                raise ValueError(f"unknown setting {name!r}: give a CurriculumConfig field "
+                                 f"({', '.join(top)}) or dqn.<field> ({', '.join(learner)})")
+        if dqn_changes:
+            changes["dqn"] = dataclasses.replace(self.dqn, **dqn_changes)
+        return dataclasses.replace(self, **changes)
+
     def __post_init__(self) -> None:
         if len(self.phase_thresholds) != len(self.phase_max_env_steps):
             raise ValueError(
@@ -178,6 +202,21 @@ class CurriculumConfig:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"
             )
+
+
+def parse_settings(texts: list[str]) -> dict[str, Any]:
+    """`NAME=VALUE` texts (`mowerlib train --set`) as settings for `with_settings`, each
+    value read as JSON (a bare word stays a string)."""
+    settings = {}
+    for text in texts:
+        name, sep, value = text.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--set takes NAME=VALUE (e.g. dqn.tau=0.005), got {text!r}")
+        try:
+            settings[name] = json.loads(value)
+        except json.JSONDecodeError:
+            settings[name] = value
+    return settings
 
 
 def train_curriculum(

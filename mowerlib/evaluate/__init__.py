@@ -8,7 +8,7 @@
 - `api`: `evaluate_policy` and `evaluate_agent`, which run and write.
 """
 
-from mowerlib.evaluate.api import evaluate_agent, evaluate_policy
+from mowerlib.evaluate.api import control_for, evaluate_agent, evaluate_policy
 from mowerlib.evaluate.metrics import (
     SUCCESS_THETA_DEG,
     SUCCESS_X_CM,
@@ -30,6 +30,7 @@ from mowerlib.evaluate.runners import RUNNERS, TRANSPORTS, LoopSetup, loop_senso
 from mowerlib.evaluate.writers import describe_setup, write_results
 
 __all__ = [
+    "control_for",
     "Trial",
     "TrialResult",
     "PROTOCOLS",

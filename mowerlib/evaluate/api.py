@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mowerlib.control.config import ControlConfig
 from mowerlib.core import OBSERVATION_SIZE, DockingConfig
 from mowerlib.evaluate.metrics import distinct_trials, success_rate, table1
 from mowerlib.evaluate.runners import LoopSetup, PolicyFn, run_protocol
@@ -50,6 +51,26 @@ def evaluate_policy(
     name = f"fig6_{label}.png" if label else "fig6.png"
     draw_fig6([r.row() for r in results], fig_dir / name, title=label)
     return summary
+
+
+def control_for(
+    agent_path: str | os.PathLike | None, latency_steps: int, compensation: str = "auto"
+) -> ControlConfig:
+    """The loop's settings for a system of `latency_steps`: the policy fed readings
+    predicted past the latency (`compensation` "on"), or as they come ("off"); "auto": on,
+    unless the agent was trained with the latency in its env (`train --train-reality`),
+    for it has learned to act through it."""
+    if compensation not in ("auto", "on", "off"):
+        raise ValueError(f"compensation must be auto, on or off, got {compensation!r}")
+    if compensation == "auto":
+        trained = {}
+        if agent_path is not None:
+            from mowerlib.agent.checkpoint import Policy
+
+            trained = Policy.load(agent_path).training_config.get("train_reality") or {}
+        compensation = "off" if trained.get("latency_steps") else "on"
+    return ControlConfig(assumed_latency_steps=latency_steps,
+                         compensate_latency=compensation == "on")  # fmt: skip
 
 
 def evaluate_agent(

@@ -51,7 +51,8 @@ def stage_detector(point, params, inputs, out: Path) -> dict:
 
 
 def stage_agent(point, params, inputs, out: Path) -> dict:
-    """The four-phase curriculum from the point's seed."""
+    """The four-phase curriculum from the point's seed; `set` (in the point or the params):
+    CurriculumConfig settings changed, as `mowerlib train --set`."""
     argv = ["train", "--out", out / "agent.pt", "--seed", _seed(point, params), "--quiet"]
     if params.get("phase_env_steps") is not None:
         argv += ["--phase-env-steps", params["phase_env_steps"]]
@@ -59,6 +60,8 @@ def stage_agent(point, params, inputs, out: Path) -> dict:
         argv += ["--num-envs", params["num_envs"]]
     if params.get("train_reality") is not None:
         argv += ["--train-reality", params["train_reality"]]
+    settings = {**params.get("set", {}), **point.get("set", {})}  # a tuning study's changes
+    argv += [a for k, v in settings.items() for a in ("--set", f"{k}={json.dumps(v)}")]
     _cli(argv)
     return {"agent": "agent.pt"}
 
@@ -92,42 +95,45 @@ def _upstream_file(inputs: Mapping, stage: str) -> str | None:
     return str(Path(record["dir"]) / record["figures"][stage])
 
 
+def _agent_file(inputs: Mapping, params: Mapping, stage: str) -> str:
+    agent = _upstream_file(inputs, "agent") or params.get("agent")
+    if agent is None:
+        raise ValueError(f"{stage} needs an agent: an agent stage upstream, or params.agent")
+    return agent
+
+
+def _evaluate(point, params, out: Path, argv: list) -> dict:
+    """`mowerlib evaluate` into `out` with the point's protocol (and `n`), then `argv`;
+    returns its summary."""
+    protocol = point.get("protocol", params.get("protocol", "paper90"))
+    argv = ["evaluate", "--out", out, "--protocol", protocol, *argv]
+    if params.get("n") is not None:
+        argv += ["--n", params["n"]]
+    _cli(argv)
+    return json.loads((out / "summary.json").read_text())
+
+
 def stage_evaluate(point, params, inputs, out: Path) -> dict:
     """`mowerlib evaluate` with this point's agent (upstream, or `params.agent`), detector
     (upstream, `params.detector`, or none) and reality; returns its summary."""
-    agent = _upstream_file(inputs, "agent") or params.get("agent")
     detector = _upstream_file(inputs, "detector") or params.get("detector")
-    argv = ["evaluate", "--out", out, "--seed", point.get("run_seed", _seed(point, params)),
-            "--reality", _reality_file(point, params, out),
-            "--protocol", point.get("protocol", params.get("protocol", "paper90"))]  # fmt: skip
     controller = point.get("controller", params.get("controller", "ddqn"))
-    argv += ["--controller", controller]
+    argv = ["--seed", point.get("run_seed", _seed(point, params)),
+            "--reality", _reality_file(point, params, out), "--controller", controller]  # fmt: skip
     if controller == "ddqn":
-        if agent is None:
-            raise ValueError("evaluate needs an agent: an agent stage upstream, or params.agent")
-        argv += ["--agent", agent]
+        argv += ["--agent", _agent_file(inputs, params, "evaluate")]
     if detector:
         argv += ["--detector", detector, "--style", params.get("style", "field")]
-    if params.get("n") is not None:
-        argv += ["--n", params["n"]]
     if params.get("loop", False):
         argv += ["--loop"]
-    _cli(argv)
-    return json.loads((out / "summary.json").read_text())
+    return _evaluate(point, params, out, argv)
 
 
 def stage_perfect(point, params, inputs, out: Path) -> dict:
     """The upstream agent (or `params.agent`) in the training env with perfect readings, as
     notebook 02 checks it: `mowerlib evaluate` with no detector and no reality model."""
-    agent = _upstream_file(inputs, "agent") or params.get("agent")
-    if agent is None:
-        raise ValueError("perfect needs an agent: an agent stage upstream, or params.agent")
-    argv = ["evaluate", "--out", out, "--agent", agent, "--seed", _seed(point, params),
-            "--protocol", point.get("protocol", params.get("protocol", "paper90"))]  # fmt: skip
-    if params.get("n") is not None:
-        argv += ["--n", params["n"]]
-    _cli(argv)
-    return json.loads((out / "summary.json").read_text())
+    argv = ["--agent", _agent_file(inputs, params, "perfect"), "--seed", _seed(point, params)]
+    return _evaluate(point, params, out, argv)
 
 
 STAGES: dict[str, Callable] = {

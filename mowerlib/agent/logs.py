@@ -140,6 +140,10 @@ class MovingAverage:
                 self._sum = float(self.values.sum())
 
 
+MAX_POINTS_SHOWN = 20_000
+"""episodes drawn as dots per panel of Fig. 4 (the moving average uses every episode)"""
+
+
 def plot_training_curves(
     episodes: dict[str, np.ndarray] | str | os.PathLike,
     path: str | os.PathLike | None = None,
@@ -165,7 +169,8 @@ def plot_training_curves(
             ax.text(0.5, 0.5, "not reached", ha="center", va="center", transform=ax.transAxes)
             continue
         idx = np.arange(len(r))
-        ax.plot(idx, r, ".", ms=1, alpha=0.25, color="tab:blue", label="episode")
+        shown = idx[:: max(1, len(r) // MAX_POINTS_SHOWN)]  # evenly thinned: a smaller PNG
+        ax.plot(shown, r[shown], ".", ms=1, alpha=0.25, color="tab:blue", label="episode")
         w = max(1, min(window, len(r)))
         avg = np.convolve(r, np.ones(w) / w, mode="valid")
         ax.plot(idx[w - 1 :], avg, color="tab:red", lw=1.5, label=f"moving average ({w})")

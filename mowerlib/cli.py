@@ -44,7 +44,8 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if args.style == "mujoco":  # MuJoCo frames, labels from its segmentation (issue 10)
         from mowerlib.world.mujoco.dataset import make_mujoco_dataset
 
-        counts = make_mujoco_dataset(args.n, args.out, args.seed, progress=not args.quiet)
+        counts = make_mujoco_dataset(args.n, args.out, args.seed, progress=not args.quiet,
+                                     light=args.light)  # fmt: skip
     else:
         counts = make_dataset(args.style, args.n, args.out, args.seed, progress=not args.quiet,
                               light=args.light)  # fmt: skip

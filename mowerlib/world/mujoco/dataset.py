@@ -156,8 +156,14 @@ class MujocoFrames:
 def make_mujoco_dataset(
     n: int, out: str | Path, seed: int, config: DatasetConfig | None = None,
     geometry_config: GeometryConfig | None = None, progress: bool = True,
+    light: str = "whole-day",
 ) -> dict[str, int]:  # fmt: skip
-    """Render and label n MuJoCo images into a YOLO-layout dataset at `out`; split sizes."""
+    """Render and label n MuJoCo images into a YOLO-layout dataset at `out`; split sizes.
+    Lit at the sun elevations `light` names ("whole-day", the default, "daytime", "dusk")."""
+    from mowerlib.sim.daylight import LIGHTS
+
+    if light not in LIGHTS:
+        raise ValueError(f"light must be one of {sorted(LIGHTS)}, got {light!r}")
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n must be a positive integer number of images, got {n!r}")
     config = config or DatasetConfig()
@@ -166,7 +172,8 @@ def make_mujoco_dataset(
     counts = split_counts(n, config.split_fractions)
     size = (geometry_config.image_width, geometry_config.image_height)
     children = np.random.SeedSequence(seed).spawn(len(SPLITS))
-    frames = MujocoFrames(geometry_config, bank_seed=seed)
+    look = MujocoDatasetConfig(daylight=LIGHTS[light])
+    frames = MujocoFrames(geometry_config, look, bank_seed=seed)
     sizes = {}
     bar = tqdm(total=n, desc="mujoco dataset", disable=not progress)
     try:
@@ -192,5 +199,5 @@ def make_mujoco_dataset(
     finally:
         frames.close()
         bar.close()
-    write_data_yaml(out, {"style": "mujoco", "seed": seed, "n": n})
+    write_data_yaml(out, {"style": "mujoco", "seed": seed, "n": n, "light": light})
     return sizes

@@ -1,28 +1,36 @@
 """Tuning a control-loop default on random starts from validation seeds (never the paper90
 grid, never the MuJoCo world): each value of one `ControlConfig` field, the rest at their
-defaults, through the closed loop with the field detector and the default reality model.
+defaults, through the closed loop with the field detector (or perfect readings) and the
+default reality model, for one agent or several (agent seeds: a default must hold for the
+agents the pipeline trains, not only the committed one).
 
     python benchmarks/tuning/loop.py --field slow_zone_m --values none 0 0.04 0.08 0.12 \
         --json results/tuning/slow_zone_m.json
+    python benchmarks/tuning/loop.py --field slow_zone_m --values 0 0.04 0.08 \
+        --agent "results/multiseed/points/seed=*/agent/agent.pt" --detector none \
+        --json results/tuning/slow_zone_m_agents.json
 
-`none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value and
-seed: the success rate and Table I of `--n` starts of the `random` protocol (the paper's
-start box); the record keeps every seed's figures and their mean, and names the protocol and
-the seeds, so the default's docstring can cite it.
+`none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value, agent
+and seed: the success rate, Table I of `--n` starts of the `random` protocol (the paper's
+start box) and the mean signed final heading; the record keeps every figure and their mean
+over agents and seeds, and names the protocol and the seeds, so the default's docstring can
+cite it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import glob
 import sys
 import time
 
 import numpy as np
 
+from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig
 from mowerlib.detect.infer import MarkerDetector
-from mowerlib.evaluate import LoopSetup, evaluate_agent
+from mowerlib.evaluate import LoopSetup, run_protocol, success_rate, table1
 from mowerlib.reality import REALITY_PRESETS
 from mowerlib.results import write_json_atomic
 
@@ -43,16 +51,20 @@ def main() -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=list(VALIDATION_SEEDS))
     parser.add_argument("--n", type=int, default=100, help="random starts per seed")
     parser.add_argument("--protocol", default="random", choices=["random", "random-wide"])
-    parser.add_argument("--agent", default="results/agent.pt")
-    parser.add_argument("--detector", default="results/detector-field.pt")
+    parser.add_argument("--agent", action="append", default=None,
+                        help="checkpoint or glob, repeatable (default results/agent.pt)")
+    parser.add_argument("--detector", default="results/detector-field.pt",
+                        help="weights, or none for perfect readings")
     parser.add_argument("--json", required=True)
     args = parser.parse_args()
     fields = {f.name for f in dataclasses.fields(ControlConfig)}
     if args.field not in fields:
         parser.error(f"--field must be a ControlConfig field, one of {sorted(fields)}; got "
                      f"{args.field!r}")  # fmt: skip
+    agents = sorted(p for pattern in (args.agent or ["results/agent.pt"])
+                    for p in (glob.glob(pattern) or [pattern]))  # fmt: skip
     reality = REALITY_PRESETS["default"]
-    detector = MarkerDetector.load(args.detector)
+    detector = None if args.detector == "none" else MarkerDetector.load(args.detector)
     base = ControlConfig(assumed_latency_steps=reality.latency_steps)
     rows = []
     for text in args.values:
@@ -60,25 +72,43 @@ def main() -> int:
         control = dataclasses.replace(base, **{args.field: value})
         per_seed = []
         t0 = time.perf_counter()
-        for seed in args.seeds:
-            setup = LoopSetup(detector=detector, style="field", reality=reality, control=control)
-            s = evaluate_agent(args.agent, args.protocol, seed=seed, setup=setup, n_trials=args.n)
-            per_seed.append({"seed": seed, "success_rate": s["success_rate"],
-                             "table1": s["table1"]})  # fmt: skip
+        for agent in agents:
+            policy = Policy.load(agent)
+            for seed in args.seeds:
+                setup = LoopSetup(detector=detector, style="field", reality=reality,
+                                  control=control)  # fmt: skip
+                results = run_protocol(policy, args.protocol, seed=seed, runner="loop",
+                                       docking_config=policy.docking_config, setup=setup,
+                                       n_trials=args.n)  # fmt: skip
+                theta = np.mean([r.final_theta_deg for r in results])
+                per_seed.append({"agent": agent, "seed": seed,
+                                 "success_rate": success_rate(results),
+                                 "table1": table1(results),
+                                 "mean_theta_deg": float(theta)})  # fmt: skip
         mean = {row: {col: float(np.mean([p["table1"][row][col] for p in per_seed]))
                       for col in ("x_cm", "y_cm", "theta_deg")}
                 for row in ("max_abs", "mae", "rmse")}  # fmt: skip
+        per_agent = {a: {"mae_x_cm": float(np.mean([p["table1"]["mae"]["x_cm"] for p in per_seed
+                                                   if p["agent"] == a])),
+                         "mae_theta_deg": float(np.mean([p["table1"]["mae"]["theta_deg"]
+                                                         for p in per_seed if p["agent"] == a])),
+                         "mean_theta_deg": float(np.mean([p["mean_theta_deg"] for p in per_seed
+                                                          if p["agent"] == a]))}
+                     for a in agents}  # fmt: skip
         rows.append({"value": value, "per_seed": per_seed, "mean_table1": mean,
+                     "per_agent": per_agent,
                      "mean_success_rate": float(np.mean([p["success_rate"] for p in per_seed])),
                      "seconds": round(time.perf_counter() - t0, 1)})  # fmt: skip
         print(f"{args.field} = {value!r:>6}: success {rows[-1]['mean_success_rate']:.3f}, MAE X "
               f"{mean['mae']['x_cm']:.3f} cm, θ {mean['mae']['theta_deg']:.3f}°; max θ "
-              f"{mean['max_abs']['theta_deg']:.2f}° (mean over seeds {args.seeds})", flush=True)
+              f"{mean['max_abs']['theta_deg']:.2f}° (mean over {len(agents)} agent(s) × seeds "
+              f"{args.seeds}); MAE θ per agent "
+              f"{[round(v['mae_theta_deg'], 2) for v in per_agent.values()]}", flush=True)
         # after every value: a long study cut short keeps what it measured
         write_json_atomic(args.json, {
             "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
             "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
-            "agent": args.agent, "detector": args.detector, "reality": "default",
+            "agents": agents, "detector": args.detector, "reality": "default",
             "default": getattr(ControlConfig(), args.field), "rows": rows,
             "complete": len(rows) == len(args.values)})  # fmt: skip
     return 0

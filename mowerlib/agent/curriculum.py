@@ -118,7 +118,13 @@ class CurriculumConfig:
     """train (and validate the snapshots) with the reality model's actuation in the env:
     latency, gain error, noise, deadband (`mowerlib.sim.actuation`). None: the paper's
     simulator. An agent trained so has learned to act through the latency itself; run it
-    through a loop without latency compensation (`ControlConfig(compensate_latency=False)`)"""
+    through a loop without latency compensation (`ControlConfig(compensate_latency=False)`).
+    Off by default: measured on random starts (validation seeds 11–13, 3 × 100, perfect
+    readings, default reality; agent seeds 0–2; results/tuning/train_reality.json), trained
+    with the default reality it reached none of the phase thresholds within the budgets and
+    docked 77 % of the starts through the default loop (no compensation) and 82 % through
+    the paper's plain loop, MAE X 0.95–1.07 cm, against 100 % (MAE X 0.42 cm, MAE θ 1.32°)
+    for the agents trained in the paper's simulator through the default loop (76 % plain)"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05

@@ -31,7 +31,15 @@ class ControlConfig:
     # (benchmarks/tuning/loop.py, 3 × 100 starts, seeds 11–13, field detector, default
     # reality; means over seeds): MAE θ 0.698° against 0.831° for one fastest step (None,
     # and 0.04 m, the same trials) and 0.982° with none (0); 0.12 m is as good on θ (0.682°,
-    # max 9.67° against 9.99°) and worse on X (0.411 against 0.399 cm): kept at 0.08
+    # max 9.67° against 9.99°) and worse on X (0.411 against 0.399 cm): kept at 0.08.
+    # Over the five agents of the multi-seed sweep (results/tuning/slow_zone_m_agents_field
+    # .json, seeds 11–13 × 50 starts, field detector): 0.08 against 0, success 0.993 both,
+    # MAE θ 1.19° against 0.96° (per agent 0.77/2.95/0.83/0.65/0.76 against
+    # 1.11/1.14/0.86/0.70/0.97: seed 1's agent steers badly at the slowest speed), max θ
+    # 8.75° against 8.82°. The rule fixed before that run (change only if 0 is no worse in
+    # success, MAE θ and max θ) keeps 0.08; with perfect readings the same split
+    # (results/tuning/slow_zone_m_agents.json: MAE θ 0.99° against 0.73°, 4 of 5 agents
+    # better at 0.08)
     slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
     # prediction past the latency, for the policy
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency

@@ -40,7 +40,10 @@ VALIDATION_SEEDS = (11, 12, 13)  # the tuning seeds: not the run seed 0 of the r
 def _value(text: str):
     if text.lower() == "none":
         return None
-    number = float(text)
+    try:
+        number = float(text)
+    except ValueError:  # a word: e.g. stop_rule's "predictive" or "paper"
+        return text
     return int(number) if number.is_integer() and "." not in text else number
 
 

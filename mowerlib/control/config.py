@@ -21,7 +21,10 @@ class ControlConfig:
 
     # stop rule (`StopRule`)
     stop_y_m: float = 1.0  # the stop line (the paper's: observed Y exceeds 1 m)
-    stop_rule: str = "predictive"  # "predictive" or "paper" (see `StopRule`)
+    stop_rule: str = "predictive"  # "predictive" or "paper" (see `StopRule`). Predictive, on
+    # random starts (results/tuning/stop_rule_agents.json: the five multi-seed agents, seeds
+    # 11–13 × 100, perfect readings, default reality): MAE Y 0.26 cm against 1.50 cm for the
+    # paper's rule (max Y 0.62 against 2.10 cm), MAE θ 0.99° against 1.12°, both 100 % docked
     # prediction past the latency (`LatencyPrediction`)
     assumed_latency_steps: int = 1  # command latency the loop expects when predicting a stop
     # slow zone (`SlowZone`)

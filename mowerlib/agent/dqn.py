@@ -38,9 +38,11 @@ class DQNConfig:
     """transitions per update step"""
     tau: float = 0.002
     """soft target update θ' ← τθ + (1 − τ)θ' after every update step. 0.002 (a target that
-    averages over ~500 updates) rather than 0.005: measured on 5 seeds with the default
-    curriculum (benchmarks/train_agent.py), 0.005 gave 4 of 5 seeds meeting every paper90
-    aim (seed 0: max 2.45 cm, 4.4°), 0.002 all 5"""
+    averages over ~500 updates) rather than 0.005, on random starts
+    (results/tuning/agent_defaults.json: agent seeds 0–2, validation seeds 11–13 × 100,
+    perfect readings, default reality, the default loop): both dock 100 %, 0.002 with MAE X
+    0.42 cm and MAE θ 1.32° against 0.56 cm and 1.37° (first chosen on paper90, where 0.005
+    gave 4 of 5 seeds meeting every aim and 0.002 all 5)"""
     huber_delta: float = 1.0
     """the Huber loss's switch from quadratic to linear, in scaled-reward units"""
     max_grad_norm: float = 10.0

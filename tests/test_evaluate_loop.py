@@ -106,3 +106,23 @@ def test_cli_evaluate_writes_tables_and_rejects_bad_input(tmp_path, capsys):
     assert main(["evaluate", "--controller", "p-controller", "--protocol", "nope",
                  "--out", str(out)]) == 2  # fmt: skip
     assert "unknown protocol 'nope'" in capsys.readouterr().err
+
+
+def test_readings_that_no_longer_give_a_pose_stop_the_mower_not_the_loop(monkeypatch):
+    """A marker held through many misses can be predicted so far out of view that the pose
+    from it is not finite (found with max_missed_in_row=10 on the field detector): the loop
+    stops the mower as for lost markers, instead of raising from the policy on NaN."""
+    from mowerlib.control import ControlLoop
+    from mowerlib.geometry import Geometry
+
+    docking = DockingConfig()
+    geometry = Geometry(docking.geometry)
+    loop = ControlLoop(PController(docking.action_array), docking.action_array, geometry)
+    readings = geometry.marker_centers(np.array([0.0, 0.5, 0.0]))[0]
+    first = loop.step(readings=readings)
+    assert not first.stop
+    monkeypatch.setattr(loop.prediction, "policy_readings",
+                        lambda held, rest: np.full(4, np.nan))  # fmt: skip
+    decision = loop.step(readings=readings)
+    assert decision.stop and decision.reason == "markers_lost"
+    assert (decision.v, decision.omega) == (0.0, 0.0)

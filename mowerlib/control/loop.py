@@ -109,6 +109,10 @@ class ControlLoop:
         if self.stop_rule.before_policy(pose):
             return self._stop("observed_y", held, missed, pose)
         obs = self._observation(self._policy_readings(held, pose, rest))
+        if not (np.isfinite(obs).all() and np.isfinite(rest).all()):
+            # the held readings no longer give a pose (a missing marker predicted far out
+            # of view): stop, as when the markers are lost, rather than feed the policy NaN
+            return self._stop("markers_lost", held, missed, pose)
         action = self.slow_zone.choose(self.policy, obs, self.slow_zone.applies(rest[1]))
         v, omega = (float(x) for x in self.actions[action])
         if self.stop_rule.after_policy(rest, v):

@@ -48,6 +48,9 @@ class ControlConfig:
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency
     # fill missing (`MissingMarkers`)
     max_missed_in_row: int = 5  # frames with both markers missing before the loop stops the mower
+    # On random starts (results/tuning/max_missed_in_row.json: seeds 11–13 × 50, field
+    # detector, default reality, the committed agent): 3 frames max θ 5.03°, 5 frames 9.64°,
+    # 10 frames 21.0°; 3 is the candidate, not yet confirmed over several agents
     max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
     missing_marker: str = "predict"  # a missing marker's reading: "predict" (moved) or "hold"
     # the run

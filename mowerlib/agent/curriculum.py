@@ -109,9 +109,13 @@ class CurriculumConfig:
     """episodes in the moving average"""
     perturb_readings: bool = False
     """train on perturbed readings (Gaussian noise, dropped detections); see `perturbation`.
-    Off by default: measured on one seed at the field detector's levels, it did not help —
-    paper90 with 0.4 px noise and 1 % drops 0.88 docked vs 0.99 trained clean, and with the
-    field detector in the loop 90/90 for both but MAE 1.1 cm, 1.5° vs 0.23 cm, 0.48°"""
+    Off by default. On random starts (results/tuning/agent_defaults_more.json: agent seeds
+    0–2, validation seeds 11–13 × 100, perfect readings, default reality, the default loop)
+    perturbed training docked 100 % as the default does, with MAE θ 0.48° against 1.32°
+    (seed 1's heading bias gone: 0.38° against 2.76°) and max θ 1.55° against 2.89°, but MAE
+    X 0.46 against 0.42 cm; by the rule fixed before the run (sweeps/tuning_agent.yaml: both
+    MAEs lower) it does not replace the default. The strongest candidate so far, to be
+    measured with the field detector in the loop. (First judged on paper90 with one seed.)"""
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     """the perturbation's levels when `perturb_readings`"""
     train_reality: RealityConfig | None = None

@@ -33,7 +33,10 @@ class DQNConfig:
     final_learning_rate: float = 1e-4
     """the learning rate reached at the end of the final curriculum phase's budget, decayed
     linearly from `learning_rate` over that phase (equal: no decay); the decay settles the
-    policy that the final phase's snapshot selection picks from"""
+    policy that the final phase's snapshot selection picks from. Without the decay, on random
+    starts (results/tuning/agent_defaults_no_lr_decay.json, agent seeds 0–1 only so far,
+    the protocol of agent_defaults.json): 100 % docked as with it, MAE X 0.44 against 0.38
+    cm, MAE θ 1.45° against 1.65°: kept by the rule (X not lower); seed 2 still to run"""
     batch_size: int = 512
     """transitions per update step"""
     tau: float = 0.002

@@ -18,18 +18,15 @@ Each test set is `mowerlib dataset --style STYLE --light LIGHT` with `--n` image
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless, before MuJoCo loads (--style mujoco)
-
-from mowerlib.detect.dataset import make_dataset  # noqa: E402
-from mowerlib.detect.infer import MarkerDetector  # noqa: E402
-from mowerlib.detect.labels import load_split  # noqa: E402
-from mowerlib.detect.metrics import evaluate_detector  # noqa: E402
-from mowerlib.results import write_json_atomic  # noqa: E402
+from mowerlib.detect.dataset import make_dataset
+from mowerlib.detect.infer import MarkerDetector
+from mowerlib.detect.labels import load_split
+from mowerlib.detect.metrics import evaluate_detector
+from mowerlib.results import write_json_atomic
 
 
 def main() -> int:

@@ -55,8 +55,8 @@ def main() -> int:
         runs["speedup"] = round(runs["sequential"]["wall_clock_s"] / runs["ray"]["wall_clock_s"], 2)
         print(f"round {k + 1}: speed-up {runs['speedup']:.2f}×", flush=True)
         rounds.append(runs)
-    seq = sorted(r["sequential"]["wall_clock_s"] for r in rounds)
-    ray = sorted(r["ray"]["wall_clock_s"] for r in rounds)
+    seq = [r["sequential"]["wall_clock_s"] for r in rounds]
+    ray = [r["ray"]["wall_clock_s"] for r in rounds]
     speedup = statistics.median(seq) / statistics.median(ray)
     record = {
         "what": "the same sweep sequentially and on a local Ray, alternating",

@@ -22,14 +22,14 @@ import sys
 import time
 
 import numpy as np
+from _tuning import REALITY, VALIDATION_SEEDS, on_validation_starts  # benchmarks/tuning/
 
 from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig
-from mowerlib.evaluate import LoopSetup, control_for, run_protocol, success_rate, table1
-from mowerlib.reality import REALITY_PRESETS
+from mowerlib.detect.infer import MarkerDetector
+from mowerlib.evaluate import control_for
 from mowerlib.results import write_json_atomic
 
-VALIDATION_SEEDS = (11, 12, 13)  # the tuning seeds: not the run seeds of the reported tables
 CELLS = [(row, col) for row in ("max_abs", "mae", "rmse") for col in ("x_cm", "y_cm", "theta_deg")]
 
 
@@ -55,25 +55,15 @@ def main() -> int:
     parser.add_argument("--json", required=True)
     args = parser.parse_args()
     families = dict(f.split("=", 1) for f in args.family)
-    reality = REALITY_PRESETS["default"]
+    detector = MarkerDetector.load(args.detector) if args.detector else None
     rows = []
     for family, pattern in families.items():
         for agent_seed in args.agent_seeds:
             agent = one_checkpoint(pattern, agent_seed)
             policy = Policy.load(agent)
-            for loop, control in loops(agent, reality.latency_steps).items():
+            for loop, control in loops(agent, REALITY.latency_steps).items():
                 t0 = time.perf_counter()
-                per_seed = []
-                for seed in args.seeds:
-                    setup = LoopSetup(detector=args.detector, style="field", reality=reality,
-                                      control=control)  # fmt: skip
-                    results = run_protocol(policy, "random", seed=seed, runner="loop",
-                                           docking_config=policy.docking_config, setup=setup,
-                                           n_trials=args.n)  # fmt: skip
-                    theta = np.array([r.final_theta_deg for r in results])
-                    per_seed.append({"seed": seed, "success_rate": success_rate(results),
-                                     "table1": table1(results),
-                                     "mean_theta_deg": float(theta.mean())})  # fmt: skip
+                per_seed = on_validation_starts(policy, control, detector, args.seeds, args.n)
                 mean = {f"{r}.{c}": float(np.mean([p["table1"][r][c] for p in per_seed]))
                         for r, c in CELLS}  # fmt: skip
                 row = {"family": family, "agent_seed": agent_seed, "agent": agent, "loop": loop,

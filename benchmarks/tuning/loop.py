@@ -26,15 +26,12 @@ import sys
 import time
 
 import numpy as np
+from _tuning import REALITY, VALIDATION_SEEDS, on_validation_starts  # benchmarks/tuning/
 
 from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig
 from mowerlib.detect.infer import MarkerDetector
-from mowerlib.evaluate import LoopSetup, run_protocol, success_rate, table1
-from mowerlib.reality import REALITY_PRESETS
 from mowerlib.results import write_json_atomic
-
-VALIDATION_SEEDS = (11, 12, 13)  # the tuning seeds: not the run seed 0 of the reported tables
 
 
 def _value(text: str):
@@ -66,28 +63,18 @@ def main() -> int:
                      f"{args.field!r}")  # fmt: skip
     agents = sorted(p for pattern in (args.agent or ["results/agent.pt"])
                     for p in (glob.glob(pattern) or [pattern]))  # fmt: skip
-    reality = REALITY_PRESETS["default"]
+    policies = {agent: Policy.load(agent) for agent in agents}  # loaded once for every value
     detector = None if args.detector == "none" else MarkerDetector.load(args.detector)
-    base = ControlConfig(assumed_latency_steps=reality.latency_steps)
+    base = ControlConfig(assumed_latency_steps=REALITY.latency_steps)
     rows = []
     for text in args.values:
         value = _value(text)
         control = dataclasses.replace(base, **{args.field: value})
         per_seed = []
         t0 = time.perf_counter()
-        for agent in agents:
-            policy = Policy.load(agent)
-            for seed in args.seeds:
-                setup = LoopSetup(detector=detector, style="field", reality=reality,
-                                  control=control)  # fmt: skip
-                results = run_protocol(policy, args.protocol, seed=seed, runner="loop",
-                                       docking_config=policy.docking_config, setup=setup,
-                                       n_trials=args.n)  # fmt: skip
-                theta = np.mean([r.final_theta_deg for r in results])
-                per_seed.append({"agent": agent, "seed": seed,
-                                 "success_rate": success_rate(results),
-                                 "table1": table1(results),
-                                 "mean_theta_deg": float(theta)})  # fmt: skip
+        for agent, policy in policies.items():
+            per_seed += [{"agent": agent, **f} for f in on_validation_starts(
+                policy, control, detector, args.seeds, args.n, args.protocol)]  # fmt: skip
         mean = {row: {col: float(np.mean([p["table1"][row][col] for p in per_seed]))
                       for col in ("x_cm", "y_cm", "theta_deg")}
                 for row in ("max_abs", "mae", "rmse")}  # fmt: skip

@@ -61,7 +61,7 @@ class ControlConfig:
     # On random starts (results/tuning/gate_residual_px.json: seeds 11–13 × 50, field
     # detector, default reality, the committed agent): 2, 4 and 8 px the same trials (max θ
     # 9.64°, max X 2.80 cm, MAE θ 0.77°), off 11.91°, 3.40 cm, 0.81°: the detector's
-    # outliers there are far off; 4 px leaves room for a real camera's lens error
+    # outliers there are far off, so any of 2–8 px does; 4 px, the value it had, is kept
     gate_jump_m: float = 0.15  # a reading whose pose jumps further than this is a miss (0: off)
     gate_turn_deg: float = 15.0  # ... or turns further than this in one frame (0: off)
 

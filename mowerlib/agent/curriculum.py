@@ -80,21 +80,19 @@ class CurriculumConfig:
     """sub-envs of the vector env stepped in lockstep"""
     max_episode_steps: int = MAX_EPISODE_STEPS
     """time limit (a truncation, bootstrapped)"""
-    start_x_m: tuple[float, float] | None = (-0.3, 0.3)
+    start_x_m: tuple[float, float] | None = None
     """training start X ~ U(low, high); None: the docking config's (the paper's ±0.2 m)"""
-    start_y_m: tuple[float, float] | None = (-0.3, 0.3)
-    """training start Y ~ U(low, high); None: the docking config's"""
-    start_theta_deg: tuple[float, float] | None = (-40.0, 40.0)
-    """training start θ ~ U(low, high); None: the docking config's (±30°). Wider than the
-    paper's box so that the paper90 grid's corners (e.g. X = 0.2 m, Y = 0.2 m, θ = −30°:
-    close, offset and heading away, which needs a slow, sharp turn) lie inside the training
-    distribution rather than on its edge, where few episodes start. Re-tuned on random
-    starts (results/tuning/agent_defaults_paper_box.json against agent_defaults.json: agent
-    seeds 0–2, validation seeds 11–13 × 100, perfect readings, default reality, the default
-    loop), the paper's box (None for all three) docked 100 % as this one does, with MAE X
-    0.39 against 0.42 cm and MAE θ 0.64° against 1.32°: by the rule fixed before the run it
-    replaces this default. Not yet switched: the switch retrains every committed agent and
-    re-measures every figure (the multi-seed sweep and the reproduction), next session"""
+    start_y_m: tuple[float, float] | None = None
+    """training start Y ~ U(low, high); None: the docking config's (±0.2 m)"""
+    start_theta_deg: tuple[float, float] | None = None
+    """training start θ ~ U(low, high); None: the docking config's (±30°). The paper's box
+    for all three, chosen on random starts (results/tuning/agent_defaults_paper_box.json
+    against agent_defaults.json: agent seeds 0–2, validation seeds 11–13 × 100, perfect
+    readings, default reality, the default loop): it docked 100 % as the wider box
+    (±0.3 m, ±0.3 m, ±40°, the earlier default, argued from the paper90 grid's corners) did,
+    with MAE X 0.39 against 0.42 cm and MAE θ 0.64° against 1.32°, which by the rule fixed
+    before the run (sweeps/tuning_agent.yaml) replaces the wider box. The wide-box agents of
+    those records are kept in results/tuning/wide-box-agents/."""
     phase_thresholds: tuple[float | None, ...] = (-260.0, -130.0, -150.0, None)
     """moving-average episode return (over `return_window` episodes of the phase, ε-greedy,
     training starts) that ends each phase; None: the phase runs its whole budget. Chosen

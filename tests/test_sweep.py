@@ -89,6 +89,8 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     again = json.loads((out / "summary.json").read_text())
     assert (again["skipped"], again["finished"]) == (4, 0)
+    assert again["nodes"] == summary["nodes"] and again["nodes_this_run"] == []
+    assert "on 0 node(s)" in rerun.stdout
     assert again["table1"] == summary["table1"] and again["aggregate"] == "table1"
 
 

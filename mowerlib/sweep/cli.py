@@ -74,7 +74,8 @@ def main_sweep(args) -> int:
                         progress=not args.quiet)  # fmt: skip
     print(f"sweep {spec.name}: {summary['tasks']} tasks, {summary['finished']} finished, "
           f"{summary['skipped']} skipped, {summary['failed']} failed, {summary['not_run']} "
-          f"not run, on {len(summary['nodes'])} node(s) in {summary['wall_clock_s']:.0f} s; "
+          f"not run, on {len(summary['nodes_this_run'])} node(s) in "
+          f"{summary['wall_clock_s']:.0f} s; "
           f"{Path(args.out) / 'summary.json'}")  # fmt: skip
     return 0 if summary["failed"] == 0 and summary["not_run"] == 0 else 1
 

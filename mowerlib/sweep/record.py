@@ -25,7 +25,10 @@ def summarise(spec: SweepSpec, tasks: list[_Task], seconds: float, cluster: dict
         "name": spec.name, "tasks": len(tasks), "finished": count("finished"),
         "skipped": count("skipped"), "failed": count("failed"), "not_run": count("not_run"),
         "wall_clock_s": round(seconds, 2), "cluster": cluster,
-        "nodes": sorted({r["node"] for r in rows if r["node"]}), "per_task": rows,
+        "nodes": sorted({r["node"] for r in rows if r["node"]}),  # skipped: an earlier run's
+        "nodes_this_run": sorted({r["node"] for r in rows
+                                  if r["node"] and r["status"] == "finished"}),
+        "per_task": rows,
     }  # fmt: skip
     if spec.aggregate is not None:  # its keys at the top level (`n_seeds`, `table1`, …)
         done = [t for t in tasks if t.status in ("finished", "skipped")]

@@ -64,6 +64,9 @@ def main() -> int:
         "spec": args.spec, "points": len(spec.points()), "num_cpus": args.num_cpus,
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
         "mowerlib": str(Path(mowerlib.__file__).parent),
+        # Ray's system settings from the environment (e.g. RAY_worker_niceness), inherited by
+        # the local raylet this benchmark starts
+        "ray_environment": {k: v for k, v in sorted(os.environ.items()) if k.startswith("RAY_")},
         "rounds": rounds,
         "speedup": round(speedup, 2), "speedup_is": "median sequential / median Ray wall clock",
         "speedup_per_round": [r["speedup"] for r in rounds], "target": 1.7,

@@ -9,8 +9,9 @@ sub-envs are reset so that no episode mixes two rewards.
 What the defaults add to the paper's recipe, each for a measured reason (the config fields
 say more; figures in `results/benchmarks/agent_training.json`):
 
-- training starts from a wider box than the paper's (±0.3 m, ±0.3 m, ±40°), so the
-  paper90 grid's corners lie inside the training distribution;
+- training starts from the paper's box (±0.2 m, ±30°); a wider box (±0.3 m, ±0.3 m, ±40°),
+  the earlier default, docked no more and less precisely on random validation starts
+  (`CurriculumConfig.start_theta_deg` cites the record);
 - every sampled transition is replaced by its left–right mirror image with probability 1/2
   (the task is symmetric), which removes a left/right bias the agent otherwise picks up;
 - the network sees the lateral readings u magnified (scale 0.05): the last centimetre is a
@@ -115,7 +116,8 @@ class CurriculumConfig:
     """train on perturbed readings (Gaussian noise, dropped detections); see `perturbation`.
     Off by default. On random starts (results/tuning/agent_defaults_more.json: agent seeds
     0–2, validation seeds 11–13 × 100, perfect readings, default reality, the default loop)
-    perturbed training docked 100 % as the default does, with MAE θ 0.48° against 1.32°
+    perturbed training (both families in the wide box, the default then) docked 100 % as the
+    default did, with MAE θ 0.48° against 1.32°
     (seed 1's heading bias gone: 0.38° against 2.76°) and max θ 1.55° against 2.89°, but MAE
     X 0.46 against 0.42 cm; by the rule fixed before the run (sweeps/tuning_agent.yaml: both
     MAEs lower) it does not replace the default. The strongest candidate so far, to be

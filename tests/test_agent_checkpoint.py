@@ -150,7 +150,7 @@ def test_training_config_with_defaults_round_trips(tmp_path):
     cfg = loaded.training_config
     assert cfg["phase_thresholds"] == [-260.0, -130.0, -150.0, None]
     assert cfg["dqn"]["gamma"] == 0.99 and cfg["perturbation"]["noise_px"] == 0.4
-    assert cfg["start_theta_deg"] is None  # the docking config's box (the paper's)
+    assert cfg["start_theta_deg"] == [-40.0, 40.0]
 
 
 def test_two_trainings_with_one_seed_give_the_same_checkpoint_bytes(tmp_path):

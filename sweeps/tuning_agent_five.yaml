@@ -4,7 +4,9 @@
 # seeds (results/tuning/training_box_five_agents.json), so from now on a change of an agent
 # default needs the rule of sweeps/tuning_agent.yaml to hold over all five agent seeds the
 # pipeline trains (the multi-seed sweep's 0-4), compared by benchmarks/tuning/agents.py on
-# the same validation starts.
+# the same validation starts. Written knowing the three-seed result for no lr decay
+# (results/tuning/agent_defaults_no_lr_decay.json, finished just before): by the old rule it
+# would replace the decay.
 #   mowerlib sweep sweeps/tuning_agent_five.yaml --out results/sweeps/tuning_agent_five
 name: tuning_agent_five
 stages: [agent]

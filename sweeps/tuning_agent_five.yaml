@@ -14,5 +14,6 @@ grid:
   seed: [3, 4]
   cases:
     - {variant: no-lr-decay, set: {dqn.final_learning_rate: 0.001}}
+    - {variant: perturbed-readings, set: {perturb_readings: true}}  # added before its runs
 resources: {agent: 1}
 max_retries: 1

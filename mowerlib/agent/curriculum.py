@@ -125,8 +125,11 @@ class CurriculumConfig:
     perturbed training docked 100 % as the default does, with MAE θ 0.48° against 1.32°
     (seed 1's heading bias gone: 0.38° against 2.76°) and max θ 1.55° against 2.89°, but MAE
     X 0.46 against 0.42 cm; by the rule fixed before the run (sweeps/tuning_agent.yaml: both
-    MAEs lower) it does not replace the default. The strongest candidate so far, to be
-    measured with the field detector in the loop. (First judged on paper90 with one seed.)"""
+    MAEs lower) it does not replace the default. Over all five agent seeds
+    (results/tuning/agent_defaults_perturbed_five.json against the default rows of
+    agent_defaults_no_lr_decay_five.json, the same protocol): 100 % both, MAE θ 0.55° against
+    0.99°, max θ 2.42° against 4.79°, but MAE X 0.48 against 0.42 cm: off, by the rule. (First
+    judged on paper90 with one seed.)"""
     perturbation: PerturbationConfig = field(default_factory=PerturbationConfig)
     """the perturbation's levels when `perturb_readings`"""
     train_reality: RealityConfig | None = None

@@ -1,0 +1,53 @@
+"""The agent-tuning rule (benchmarks/tuning/decide.py) on rows shaped as agents.py writes them,
+and on the committed records whose decisions the docstrings cite."""
+
+import importlib.util
+import json
+
+import pytest
+
+from mowerlib.results import PROJECT_ROOT
+
+_spec = importlib.util.spec_from_file_location(
+    "decide", PROJECT_ROOT / "benchmarks" / "tuning" / "decide.py")
+decide = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(decide)
+
+
+def _rows(family, success, mae_x, mae_theta, seeds=(0, 1, 2, 3, 4)):
+    table = {"mae": {"x_cm": mae_x, "theta_deg": mae_theta},
+             "max_abs": {"x_cm": 2 * mae_x, "theta_deg": 3 * mae_theta}}
+    return [{"family": family, "agent_seed": s, "loop": loop,
+             "per_seed": [{"success_rate": success, "table1": table}]}
+            for s in seeds for loop in ("default", "plain")]
+
+
+def test_a_variant_replaces_the_default_only_when_it_docks_no_fewer_and_both_maes_are_lower():
+    base = _rows("default", 1.0, 0.42, 1.0)
+    assert decide.decide(base + _rows("v", 1.0, 0.40, 0.9), "default", "v")["replaces_default"]
+    assert not decide.decide(base + _rows("v", 1.0, 0.43, 0.5), "default", "v")[
+        "replaces_default"]  # X not lower
+    assert not decide.decide(base + _rows("v", 0.999, 0.30, 0.5), "default", "v")[
+        "replaces_default"]  # one start fewer
+
+
+def test_the_rule_needs_the_same_five_agent_seeds_and_known_families():
+    base = _rows("default", 1.0, 0.42, 1.0)
+    with pytest.raises(ValueError, match=r"agent seeds \[0, 1, 2, 3, 4\]"):
+        decide.decide(base + _rows("v", 1.0, 0.4, 0.9, seeds=(0, 1, 2)), "default", "v")
+    with pytest.raises(ValueError, match="no 'default'-loop rows for family 'w'"):
+        decide.decide(base, "default", "w")
+
+
+@pytest.mark.parametrize("records, default, variant", [
+    (["training_box_five_agents.json"], "wide box", "paper box"),
+    (["agent_defaults_no_lr_decay_five.json"], "default", "no lr decay"),
+    (["agent_defaults_perturbed_five.json", "agent_defaults_no_lr_decay_five.json"],
+     "default", "perturbed readings"),
+])
+def test_the_committed_five_seed_records_keep_the_defaults(records, default, variant):
+    rows = [r for name in records
+            for r in json.loads((PROJECT_ROOT / "results" / "tuning" / name).read_text())["rows"]]
+    verdict = decide.decide(rows, default, variant)
+    assert not verdict["replaces_default"]
+    assert verdict["figures"][default]["default"]["success_rate"] == 1.0

@@ -351,6 +351,31 @@ def test_slow_zone_keeps_the_steering_at_the_slowest_speed():
     assert ACTIONS[zone.choose(Fast(), np.zeros(12), True)].tolist() == [0.05, 0.3]
     assert ACTIONS[zone.choose(Fast(), np.zeros(12), False)].tolist() == [0.2, 0.3]
     assert SlowZone(ACTIONS, ControlConfig(slow_zone_m=None)).length_m == pytest.approx(0.04)
+    fast = ACTIONS.tolist().index([0.2, 0.3])
+    assert zone.command(Fast(), np.zeros(12), True) == (ACTIONS.tolist().index([0.05, 0.3]),
+                                                        0.05, 0.3)  # fmt: skip
+    assert zone.command(Fast(), np.zeros(12), False) == (fast, 0.2, 0.3)
+
+
+def test_slow_zone_keep_curvature_slows_the_policy_along_its_arc():
+    zone = SlowZone(ACTIONS, ControlConfig(slow_zone_mode="keep_curvature"))
+
+    class Picks:
+        def __init__(self, action):
+            self.action = ACTIONS.tolist().index(action)
+
+        def act(self, obs):
+            return self.action
+
+    action, v, omega = zone.command(Picks([0.2, 0.3]), np.zeros(12), True)
+    assert ACTIONS[action].tolist() == [0.2, 0.3]  # the policy's action, reported as chosen
+    assert (v, omega) == (0.05, pytest.approx(0.075))  # ω/v = 1.5 rad/m, as the action's
+    assert zone.command(Picks([0.1, -0.6]), np.zeros(12), True)[1:] == (0.05, pytest.approx(-0.3))
+    assert zone.command(Picks([0.05, 0.6]), np.zeros(12), True)[1:] == (0.05, 0.6)  # already slow
+    assert zone.command(Picks([0.2, 0.3]), np.zeros(12), False)[1:] == (0.2, 0.3)  # outside
+    with pytest.raises(ValueError, match=r"slow_zone_mode must be one of .*'keep_curvature'.*"
+                                         r"got 'curvature'"):  # fmt: skip
+        ControlConfig(slow_zone_mode="curvature")
 
 
 def test_stop_rules_paper_and_predictive():

@@ -11,7 +11,7 @@ from mowerlib.core import CONTROL_PERIOD_S, MAX_EPISODE_STEPS
 __all__ = ["ControlConfig", "Decision", "STOP_RULES", "SLOW_ZONE_MODES", "MISSING_MARKER_MODES"]
 
 STOP_RULES = ("predictive", "paper")
-SLOW_ZONE_MODES = ("keep_steering", "best_slow")
+SLOW_ZONE_MODES = ("keep_steering", "best_slow", "keep_curvature")
 MISSING_MARKER_MODES = ("predict", "hold")
 
 
@@ -70,8 +70,7 @@ class ControlConfig:
             raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
         if self.slow_zone_mode not in SLOW_ZONE_MODES:
             raise ValueError(
-                f"slow_zone_mode must be 'keep_steering' or 'best_slow', "
-                f"got {self.slow_zone_mode!r}"
+                f"slow_zone_mode must be one of {SLOW_ZONE_MODES}, got {self.slow_zone_mode!r}"
             )
         if self.max_missed_in_row < 1:
             raise ValueError(f"max_missed_in_row must be ≥ 1, got {self.max_missed_in_row}")
@@ -103,7 +102,9 @@ class Decision:
 
     v: float
     omega: float
-    action: int | None  # index into the action table; None for a stop or a wait
+    action: int | None  # the policy's action (index into the table); None for a stop or a
+    # wait. In the slow zone (v, ω) is that action slowed, and with "keep_curvature" a command
+    # outside the table
     stop: bool
     reason: str  # "", "observed_y", "markers_lost", "max_steps", "waiting_for_markers"
     readings: np.ndarray  # the (held) reading used, (4,)

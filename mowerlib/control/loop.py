@@ -113,8 +113,8 @@ class ControlLoop:
             # the held readings no longer give a pose (a missing marker predicted far out
             # of view): stop, as when the markers are lost, rather than feed the policy NaN
             return self._stop("markers_lost", held, missed, pose)
-        action = self.slow_zone.choose(self.policy, obs, self.slow_zone.applies(rest[1]))
-        v, omega = (float(x) for x in self.actions[action])
+        slow = self.slow_zone.applies(rest[1])
+        action, v, omega = self.slow_zone.command(self.policy, obs, slow)
         if self.stop_rule.after_policy(rest, v):
             return self._stop("observed_y", held, missed, pose)
         self.prediction.record(v, omega)

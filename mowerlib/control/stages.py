@@ -16,7 +16,10 @@
   in flight; where the mower comes to rest if stopped now, and (a Smith predictor) the
   readings the policy should act on, so a policy trained without delay sees the world as in
   training.
-- `SlowZone` (`slow_zone_m`, `slow_zone_mode`): near the line only the slowest speed.
+- `SlowZone` (`slow_zone_m`, `slow_zone_mode`): near the line only the slowest speed, with
+  the policy's steering rate ("keep_steering"), its best slowest action ("best_slow"), or
+  the steering rate scaled with the speed, so the mower follows the arc the policy chose
+  ("keep_curvature"; a command outside the action table).
 - `StopRule` (`stop_y_m`, `stop_rule`): "paper" stops at the first observed Y ≥ the line;
   "predictive" when the resting Y is nearer the line than one more step would land.
 """
@@ -151,8 +154,11 @@ class LatencyPrediction:
 
 
 class SlowZone:
-    """Within `slow_zone_m` of the line, only the slowest speed: the policy's steering at
-    it ("keep_steering") or its best slowest action ("best_slow")."""
+    """Within `slow_zone_m` of the line, only the slowest speed: the policy's steering rate
+    at it ("keep_steering"), its best slowest action ("best_slow"), or the policy's action
+    slowed along its own arc ("keep_curvature": ω scaled by v_slowest / v, which turns the
+    mower per metre as the chosen action would, where "keep_steering" turns it up to
+    v / v_slowest times as much)."""
 
     def __init__(self, actions: np.ndarray, config: ControlConfig) -> None:
         self.actions = actions
@@ -164,8 +170,20 @@ class SlowZone:
     def applies(self, y_rest: float) -> bool:
         return self.length_m > 0 and y_rest >= self.config.stop_y_m - self.length_m
 
+    def command(self, policy, obs: np.ndarray, slow: bool) -> tuple[int, float, float]:
+        """The action (an index into the table) and the command (v, ω) for `obs` (12,), at
+        the slowest speed when `slow`."""
+        action = self.choose(policy, obs, slow)
+        v, omega = (float(x) for x in self.actions[action])
+        if slow and self.config.slow_zone_mode == "keep_curvature":
+            v_slowest = float(self.actions[self.mask, 0][0])
+            if v > v_slowest:  # v > 0: the table's speeds are forward
+                v, omega = v_slowest, omega * v_slowest / v
+        return action, v, omega
+
     def choose(self, policy, obs: np.ndarray, slow: bool) -> int:
-        """The policy's action for `obs` (12,), limited to the slowest speed when `slow`."""
+        """The policy's action for `obs` (12,), limited to the slowest speed when `slow`
+        ("keep_curvature" keeps the policy's action: `command` slows it)."""
         q_values = getattr(policy, "q_values", None)
         if slow and self.config.slow_zone_mode == "best_slow" and q_values is not None:
             q = np.asarray(q_values(obs), dtype=float).reshape(-1)  # (A,)
@@ -174,7 +192,7 @@ class SlowZone:
             action = int(np.argmax(np.asarray(q_values(obs), dtype=float).reshape(-1)))
         else:
             action = int(policy.act(obs))
-        if slow and not self.mask[action]:  # same steering, slowest speed
+        if slow and self.config.slow_zone_mode == "keep_steering" and not self.mask[action]:
             candidates = np.flatnonzero(self.mask)
             omega = self.actions[action, 1]
             action = int(candidates[np.argmin(np.abs(self.actions[candidates, 1] - omega))])

@@ -51,3 +51,29 @@ def test_the_committed_five_seed_records_keep_the_defaults(records, default, var
     verdict = decide.decide(rows, default, variant)
     assert not verdict["replaces_default"]
     assert verdict["figures"][default]["default"]["success_rate"] == 1.0
+
+
+def _loop_record(values: dict, agents=5, seeds=(11, 12, 13)):
+    """A loop.py-shaped record: per value (success, MAE X, MAE θ) for every agent and seed."""
+    rows = [{"value": value, "per_seed": [
+        {"agent": f"seed={a}/agent.pt", "seed": s, "success_rate": success,
+         "table1": {"mae": {"x_cm": x, "theta_deg": t},
+                    "max_abs": {"x_cm": 2 * x, "theta_deg": 3 * t}}}
+        for a in range(agents) for s in seeds]} for value, (success, x, t) in values.items()]
+    return {"field": "slow_zone_mode", "detector": "results/detector-field.pt", "rows": rows}
+
+
+def test_the_loop_rule_needs_no_worse_everywhere_and_better_somewhere():
+    def verdict(variant, **kw):
+        record = _loop_record({"a": (1.0, 0.40, 1.0), "b": variant}, **kw)
+        return decide.decide_loop(record, "a", "b")["replaces_default"]
+
+    assert verdict((1.0, 0.40, 0.9))  # a tie on X, θ lower
+    assert verdict((1.0, 0.39, 1.0))
+    assert not verdict((1.0, 0.40, 1.0))  # the same trials: nothing gained
+    assert not verdict((1.0, 0.41, 0.5))  # X higher
+    assert not verdict((0.99, 0.30, 0.5))  # fewer docked
+    with pytest.raises(ValueError, match="same five agents"):
+        verdict((1.0, 0.3, 0.5), agents=3)
+    with pytest.raises(ValueError, match=r"slow_zone_mode = 'c' must be one row.*\['a', 'b'\]"):
+        decide.decide_loop(_loop_record({"a": (1, 1, 1), "b": (1, 1, 1)}), "a", "c")

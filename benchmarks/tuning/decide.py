@@ -1,12 +1,20 @@
-"""The rule of sweeps/tuning_agent.yaml applied to the rows of `agents.py` records: a variant
+"""The rules of benchmarks/tuning/RULES.md applied to the tuning records.
+
+Agent settings (`agents.py` records; the rule of sweeps/tuning_agent.yaml): a variant
 replaces the default when, through the default loop, its success rate (mean over agent and
 validation seeds) is not lower and its mean MAE X and MAE θ are both lower. Since
 sweeps/tuning_agent_five.yaml the rows must cover the same five agent seeds in both.
+
+Control-loop settings (`loop.py` records, `--loop`): a value replaces the default when, over
+the same five agents and validation seeds, its success rate is not lower, neither MAE is
+higher and at least one is lower.
 
     python benchmarks/tuning/decide.py results/tuning/agent_defaults_no_lr_decay_five.json \
         --default default --variant "no lr decay"
     python benchmarks/tuning/decide.py results/tuning/agent_defaults_perturbed_five.json \
         results/tuning/agent_defaults_no_lr_decay_five.json --variant "perturbed readings"
+    python benchmarks/tuning/decide.py --loop results/tuning/slow_zone_mode_agents_field.json \
+        --default keep_steering --variant keep_curvature
 
 Rows are pooled from every record given (a family measured in one record, its default in
 another, under the same protocol); the figures are pooled over agents and validation seeds.
@@ -52,12 +60,68 @@ def decide(rows: list[dict], default: str, variant: str) -> dict:
     return {"figures": figures, "replaces_default": replaces}
 
 
+def _loop_figures(record: dict, value) -> dict:
+    rows = [r for r in record["rows"] if str(r["value"]) == str(value)]
+    if len(rows) != 1:
+        known = [r["value"] for r in record["rows"]]
+        raise ValueError(f"{record['field']} = {value!r} must be one row of the record; "
+                         f"its values: {known}")  # fmt: skip
+    runs = rows[0]["per_seed"]
+    cell = lambda row, col: [p["table1"][row][col] for p in runs]  # noqa: E731
+    return {"agents": sorted({p["agent"] for p in runs}),
+            "seeds": sorted({p["seed"] for p in runs}), "runs": len(runs),
+            "success_rate": float(np.mean([p["success_rate"] for p in runs])),
+            "mae_x_cm": float(np.mean(cell("mae", "x_cm"))),
+            "mae_theta_deg": float(np.mean(cell("mae", "theta_deg"))),
+            "max_x_cm": float(np.max(cell("max_abs", "x_cm"))),
+            "max_theta_deg": float(np.max(cell("max_abs", "theta_deg"))),
+            "mae_theta_deg_per_agent": [float(np.mean([p["table1"]["mae"]["theta_deg"]
+                                                       for p in runs if p["agent"] == a]))
+                                        for a in sorted({p["agent"] for p in runs})]}  # fmt: skip
+
+
+def decide_loop(record: dict, default, variant) -> dict:
+    """The loop rule on one `loop.py` record: both values' pooled figures and the verdict."""
+    figures = {str(v): _loop_figures(record, v) for v in (default, variant)}
+    d, v = figures[str(default)], figures[str(variant)]
+    if d["agents"] != v["agents"] or len(d["agents"]) != len(FIVE_SEEDS):
+        raise ValueError(f"the loop rule compares the same five agents for both values; got "
+                         f"{d['agents']} and {v['agents']}")  # fmt: skip
+    if d["seeds"] != v["seeds"] or d["runs"] != v["runs"]:
+        raise ValueError(f"both values must run the same seeds: {d['seeds']} and {v['seeds']}")
+    no_worse = (v["success_rate"] >= d["success_rate"] and v["mae_x_cm"] <= d["mae_x_cm"]
+                and v["mae_theta_deg"] <= d["mae_theta_deg"])  # fmt: skip
+    better = v["mae_x_cm"] < d["mae_x_cm"] or v["mae_theta_deg"] < d["mae_theta_deg"]
+    return {"field": record["field"], "detector": record["detector"], "figures": figures,
+            "replaces_default": bool(no_worse and better)}  # fmt: skip
+
+
+def _main_loop(args) -> int:
+    if len(args.records) != 1 or args.default is None:
+        raise SystemExit("--loop takes one loop.py record and --default VALUE --variant VALUE")
+    verdict = decide_loop(json.load(open(args.records[0])), args.default, args.variant)
+    for value, f in verdict["figures"].items():
+        print(f"{verdict['field']} = {value:>14}: success {f['success_rate']:.4f}  MAE X "
+              f"{f['mae_x_cm']:.3f} cm  MAE θ {f['mae_theta_deg']:.3f}°  max X "
+              f"{f['max_x_cm']:.2f} cm  max θ {f['max_theta_deg']:.2f}°  MAE θ per agent "
+              f"{[round(x, 2) for x in f['mae_theta_deg_per_agent']]}")  # fmt: skip
+    word = "replaces" if verdict["replaces_default"] else "does not replace"
+    print(f"by the loop rule, {args.variant!r} {word} {args.default!r}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("records", nargs="+", help="agents.py JSON records, rows pooled")
-    parser.add_argument("--default", default="default", help="the default's family name")
-    parser.add_argument("--variant", required=True, help="the variant's family name")
+    parser.add_argument("--loop", action="store_true",
+                        help="one loop.py record; --default and --variant are its values")
+    parser.add_argument("--default", default=None,
+                        help="the default's family name (agents.py: 'default') or value")
+    parser.add_argument("--variant", required=True, help="the variant's family name or value")
     args = parser.parse_args()
+    if args.loop:
+        return _main_loop(args)
+    args.default = args.default or "default"
     rows = [r for path in args.records for r in json.load(open(path))["rows"]]
     verdict = decide(rows, args.default, args.variant)
     for family, loops in verdict["figures"].items():

@@ -6,22 +6,31 @@ Both runs start from empty results folders (nothing to skip) and run the same sp
 (sweeps/robustness.yaml by default) with the same `mowerlib` stages; the record has both
 wall clocks, the speed-up and the machine's load while it ran (a shared machine's other
 jobs take cores from both runs, not evenly).
+
+`--processes` adds a third run per round: the same tasks on a pool of `--num-cpus` plain
+worker processes (`concurrent.futures`, no Ray), the most two independent processes get
+from this machine. It is the ceiling Ray's run is measured against, not a scheduler of
+ours: single-stage specs only (the robustness sweep's).
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import platform
 import statistics
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import mowerlib
 from mowerlib.results import write_json_atomic
 from mowerlib.sweep import SweepSpec, load_spec, run_sweep
+from mowerlib.sweep.spec import point_id, stage_params
+from mowerlib.sweep.stages import run_task
 
 
 def main() -> int:
@@ -37,8 +46,12 @@ def main() -> int:
         help="alternate sequential and Ray this many times (the host's speed "
         "drifts; each round is a pair run back to back)",
     )
+    parser.add_argument("--processes", action="store_true",
+                        help="also run the tasks on a plain process pool (no Ray) each round")
     args = parser.parse_args()
     spec = load_spec(args.spec)
+    if args.processes and len(spec.stages) != 1:
+        parser.error(f"--processes takes a single-stage spec; {args.spec} has {spec.stages}")
     if args.cases is not None and "cases" in spec.grid:
         spec = SweepSpec(
             spec.name,
@@ -51,9 +64,13 @@ def main() -> int:
         )
     rounds = []
     for k in range(args.rounds):
-        runs = one_round(spec, args.num_cpus)
+        runs = one_round(spec, args.num_cpus, args.processes)
         runs["speedup"] = round(runs["sequential"]["wall_clock_s"] / runs["ray"]["wall_clock_s"], 2)
-        print(f"round {k + 1}: speed-up {runs['speedup']:.2f}×", flush=True)
+        if args.processes:
+            runs["speedup_processes"] = round(
+                runs["sequential"]["wall_clock_s"] / runs["processes"]["wall_clock_s"], 2)
+        print(f"round {k + 1}: speed-up {runs['speedup']:.2f}× (processes, no Ray: "
+              f"{runs.get('speedup_processes', '-')}×)", flush=True)
         rounds.append(runs)
     seq = [r["sequential"]["wall_clock_s"] for r in rounds]
     ray = [r["ray"]["wall_clock_s"] for r in rounds]
@@ -71,6 +88,12 @@ def main() -> int:
         "speedup": round(speedup, 2), "speedup_is": "median sequential / median Ray wall clock",
         "speedup_per_round": [r["speedup"] for r in rounds], "target": 1.7,
     }  # fmt: skip
+    if args.processes:
+        pool = [r["processes"]["wall_clock_s"] for r in rounds]
+        record["speedup_processes"] = round(statistics.median(seq) / statistics.median(pool), 2)
+        record["speedup_processes_per_round"] = [r["speedup_processes"] for r in rounds]
+        record["processes_are"] = (f"the same tasks on {args.num_cpus} plain worker processes "
+                                   "(concurrent.futures, spawn), no Ray")  # fmt: skip
     write_json_atomic(args.json, record)
     print(
         f"speed-up {speedup:.2f}× on {args.num_cpus} CPUs (median of {args.rounds}); "
@@ -79,15 +102,31 @@ def main() -> int:
     return 0
 
 
-def one_round(spec: SweepSpec, num_cpus: int) -> dict:
+def on_processes(spec: SweepSpec, out: str, num_cpus: int) -> dict:
+    """The tasks of a single-stage `spec` on `num_cpus` worker processes started fresh (spawn,
+    as Ray's workers are), each task written where the sweep would write it."""
+    (stage,) = spec.stages
+    mp = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(num_cpus, mp_context=mp) as pool:
+        futures = [pool.submit(run_task, stage, point, stage_params(spec, point, stage),
+                               str(Path(out) / "points" / point_id(point) / stage), {})
+                   for point in spec.points()]  # fmt: skip
+        records = [f.result() for f in futures]
+    return {"tasks": len(records), "finished": len(records), "failed": 0,
+            "per_task": records}  # fmt: skip
+
+
+def one_round(spec: SweepSpec, num_cpus: int, processes: bool = False) -> dict:
     runs = {}
-    for mode in ("sequential", "ray"):
+    for mode in ("sequential", "ray", *(("processes",) if processes else ())):
         with tempfile.TemporaryDirectory(prefix=f"sweep-{mode}-") as out:
             load0 = os.getloadavg()[0]
             t0 = time.perf_counter()
-            summary = run_sweep(
-                spec, out, num_cpus=num_cpus, sequential=mode == "sequential", progress=False
-            )
+            if mode == "processes":
+                summary = on_processes(spec, out, num_cpus)
+            else:
+                summary = run_sweep(spec, out, num_cpus=num_cpus,
+                                    sequential=mode == "sequential", progress=False)  # fmt: skip
             seconds = [r["seconds"] for r in summary["per_task"] if r["seconds"]]
             runs[mode] = {
                 "wall_clock_s": round(time.perf_counter() - t0, 1),

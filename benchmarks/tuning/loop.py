@@ -10,7 +10,8 @@ agents the pipeline trains, not only the committed one).
         --agent "results/multiseed/points/seed=*/agent/agent.pt" --detector none \
         --json results/tuning/slow_zone_m_agents.json
 
-`none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value, agent
+`--set FIELD=VALUE` changes another field for every value (a pair of changes checked
+together). `none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value, agent
 and seed: the success rate, Table I of `--n` starts of the `random` protocol (the paper's
 start box) and the mean signed final heading; the record keeps every figure and their mean
 over agents and seeds, and names the protocol and the seeds, so the default's docstring can
@@ -55,17 +56,23 @@ def main() -> int:
                         help="checkpoint or glob, repeatable (default results/agent.pt)")
     parser.add_argument("--detector", default="results/detector-field.pt",
                         help="weights, or none for perfect readings")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="another ControlConfig field changed for every value (repeatable)")
     parser.add_argument("--json", required=True)
     args = parser.parse_args()
     fields = {f.name for f in dataclasses.fields(ControlConfig)}
-    if args.field not in fields:
-        parser.error(f"--field must be a ControlConfig field, one of {sorted(fields)}; got "
-                     f"{args.field!r}")  # fmt: skip
+    changes = dict(item.split("=", 1) for item in args.set if "=" in item)
+    if len(changes) != len(args.set):
+        parser.error(f"--set takes FIELD=VALUE, got {args.set}")
+    for name in [args.field, *changes]:
+        if name not in fields:
+            parser.error(f"{name!r} is not a ControlConfig field; the fields: {sorted(fields)}")
+    changes = {name: _value(text) for name, text in changes.items()}
     agents = sorted(p for pattern in (args.agent or ["results/agent.pt"])
                     for p in (glob.glob(pattern) or [pattern]))  # fmt: skip
     policies = {agent: Policy.load(agent) for agent in agents}  # loaded once for every value
     detector = None if args.detector == "none" else MarkerDetector.load(args.detector)
-    base = ControlConfig(assumed_latency_steps=REALITY.latency_steps)
+    base = ControlConfig(assumed_latency_steps=REALITY.latency_steps, **changes)
     rows = []
     for text in args.values:
         value = _value(text)
@@ -99,7 +106,7 @@ def main() -> int:
             "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
             "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
             "agents": agents, "detector": args.detector, "reality": "default",
-            "default": getattr(ControlConfig(), args.field), "rows": rows,
+            "default": getattr(ControlConfig(), args.field), "set": changes, "rows": rows,
             "complete": len(rows) == len(args.values)})  # fmt: skip
     return 0
 

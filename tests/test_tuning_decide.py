@@ -77,3 +77,11 @@ def test_the_loop_rule_needs_no_worse_everywhere_and_better_somewhere():
         verdict((1.0, 0.3, 0.5), agents=3)
     with pytest.raises(ValueError, match=r"slow_zone_mode = 'c' must be one row.*\['a', 'b'\]"):
         decide.decide_loop(_loop_record({"a": (1, 1, 1), "b": (1, 1, 1)}), "a", "c")
+
+
+def test_loop_records_pool_only_one_protocol():
+    a = {**_loop_record({"a": (1.0, 0.40, 1.0)}), "n": 50, "seeds": [11, 12, 13]}
+    b = {**_loop_record({"b": (1.0, 0.40, 0.9)}), "n": 50, "seeds": [11, 12, 13]}
+    assert decide.decide_loop(decide.pooled_loop_record([a, b]), "a", "b")["replaces_default"]
+    with pytest.raises(ValueError, match="differ in 'n': 50 and 100"):
+        decide.pooled_loop_record([a, {**b, "n": 100}])

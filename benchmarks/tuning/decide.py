@@ -7,7 +7,8 @@ sweeps/tuning_agent_five.yaml the rows must cover the same five agent seeds in b
 
 Control-loop settings (`loop.py` records, `--loop`): a value replaces the default when, over
 the same five agents and validation seeds, its success rate is not lower, neither MAE is
-higher and at least one is lower.
+higher and at least one is lower. Rows are pooled from every record given, which must share
+the field and the protocol (seeds, starts, detector, reality, other fields set).
 
     python benchmarks/tuning/decide.py results/tuning/agent_defaults_no_lr_decay_five.json \
         --default default --variant "no lr decay"
@@ -60,12 +61,27 @@ def decide(rows: list[dict], default: str, variant: str) -> dict:
     return {"figures": figures, "replaces_default": replaces}
 
 
+PROTOCOL_KEYS = ("field", "protocol", "seeds", "n", "detector", "reality", "set")
+
+
+def pooled_loop_record(records: list[dict]) -> dict:
+    """One record of several `loop.py` records' rows (a variant measured in one, the default
+    in another), which must share the field and the protocol."""
+    first = records[0]
+    for other in records[1:]:
+        for key in PROTOCOL_KEYS:
+            if other.get(key) != first.get(key):
+                raise ValueError(f"the records differ in {key!r}: {first.get(key)!r} and "
+                                 f"{other.get(key)!r}; pool only one protocol's rows")  # fmt: skip
+    return {**first, "rows": [r for record in records for r in record["rows"]]}
+
+
 def _loop_figures(record: dict, value) -> dict:
     rows = [r for r in record["rows"] if str(r["value"]) == str(value)]
     if len(rows) != 1:
         known = [r["value"] for r in record["rows"]]
-        raise ValueError(f"{record['field']} = {value!r} must be one row of the record; "
-                         f"its values: {known}")  # fmt: skip
+        raise ValueError(f"{record['field']} = {value!r} must be one row of the records; "
+                         f"their values: {known}")  # fmt: skip
     runs = rows[0]["per_seed"]
     cell = lambda row, col: [p["table1"][row][col] for p in runs]  # noqa: E731
     return {"agents": sorted({p["agent"] for p in runs}),
@@ -97,9 +113,10 @@ def decide_loop(record: dict, default, variant) -> dict:
 
 
 def _main_loop(args) -> int:
-    if len(args.records) != 1 or args.default is None:
-        raise SystemExit("--loop takes one loop.py record and --default VALUE --variant VALUE")
-    verdict = decide_loop(json.load(open(args.records[0])), args.default, args.variant)
+    if args.default is None:
+        raise SystemExit("--loop takes loop.py records and --default VALUE --variant VALUE")
+    record = pooled_loop_record([json.load(open(path)) for path in args.records])
+    verdict = decide_loop(record, args.default, args.variant)
     for value, f in verdict["figures"].items():
         print(f"{verdict['field']} = {value:>14}: success {f['success_rate']:.4f}  MAE X "
               f"{f['mae_x_cm']:.3f} cm  MAE θ {f['mae_theta_deg']:.3f}°  max X "

@@ -11,11 +11,11 @@ agents the pipeline trains, not only the committed one).
         --json results/tuning/slow_zone_m_agents.json
 
 `--set FIELD=VALUE` changes another field for every value (a pair of changes checked
-together). `none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per value, agent
-and seed: the success rate, Table I of `--n` starts of the `random` protocol (the paper's
-start box) and the mean signed final heading; the record keeps every figure and their mean
-over agents and seeds, and names the protocol and the seeds, so the default's docstring can
-cite it.
+together). `none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per
+value, agent and seed: the success rate, Table I of `--n` starts of the `random` protocol
+(the paper's start box) and the mean signed final heading; the record keeps every figure and
+their mean over agents and seeds, and names the protocol and the seeds, so the default's
+docstring can cite it.
 """
 
 from __future__ import annotations

@@ -85,3 +85,12 @@ def test_loop_records_pool_only_one_protocol():
     assert decide.decide_loop(decide.pooled_loop_record([a, b]), "a", "b")["replaces_default"]
     with pytest.raises(ValueError, match="differ in 'n': 50 and 100"):
         decide.pooled_loop_record([a, {**b, "n": 100}])
+
+
+def test_a_baseline_record_gives_the_default_row_of_another_field():
+    base = {**_loop_record({"keep": (1.0, 0.40, 1.0), "other": (0.5, 9, 9)}), "default": "keep"}
+    gate = {**_loop_record({0: (1.0, 0.40, 1.1)}), "field": "gate_jump_m", "default": 0.15}
+    record = decide.pooled_loop_record([gate], baseline=base)
+    assert [r["value"] for r in record["rows"]] == [0, 0.15]
+    verdict = decide.decide_loop(record, 0.15, 0)
+    assert verdict["figures"]["0.15"]["mae_theta_deg"] == 1.0 and not verdict["replaces_default"]

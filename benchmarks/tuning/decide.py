@@ -16,6 +16,8 @@ the field and the protocol (seeds, starts, detector, reality, other fields set).
         results/tuning/agent_defaults_no_lr_decay_five.json --variant "perturbed readings"
     python benchmarks/tuning/decide.py --loop results/tuning/slow_zone_mode_agents_field.json \
         --default keep_steering --variant keep_curvature
+    python benchmarks/tuning/decide.py --loop results/tuning/gate_jump_m_agents.json \
+        --baseline results/tuning/slow_zone_mode_agents_field.json --default 0.15 --variant 0
 
 Rows are pooled from every record given (a family measured in one record, its default in
 another, under the same protocol); the figures are pooled over agents and validation seeds.
@@ -61,19 +63,33 @@ def decide(rows: list[dict], default: str, variant: str) -> dict:
     return {"figures": figures, "replaces_default": replaces}
 
 
-PROTOCOL_KEYS = ("field", "protocol", "seeds", "n", "detector", "reality", "set")
+PROTOCOL_KEYS = ("protocol", "seeds", "n", "detector", "reality", "set")
 
 
-def pooled_loop_record(records: list[dict]) -> dict:
+def _same_protocol(a: dict, b: dict, keys=PROTOCOL_KEYS) -> None:
+    for key in keys:
+        if (a.get(key) or None) != (b.get(key) or None):  # no "set" (older records): none
+            raise ValueError(f"the records differ in {key!r}: {a.get(key)!r} and "
+                             f"{b.get(key)!r}; pool only one protocol's rows")  # fmt: skip
+
+
+def pooled_loop_record(records: list[dict], baseline: dict | None = None) -> dict:
     """One record of several `loop.py` records' rows (a variant measured in one, the default
-    in another), which must share the field and the protocol."""
+    in another), which must share the field and the protocol. `baseline`: a record of another
+    field whose row at that field's default (every field at its default) is this field's
+    default row (the same protocol)."""
     first = records[0]
     for other in records[1:]:
-        for key in PROTOCOL_KEYS:
-            if other.get(key) != first.get(key):
-                raise ValueError(f"the records differ in {key!r}: {first.get(key)!r} and "
-                                 f"{other.get(key)!r}; pool only one protocol's rows")  # fmt: skip
-    return {**first, "rows": [r for record in records for r in record["rows"]]}
+        _same_protocol(first, other, ("field", *PROTOCOL_KEYS))
+    rows = [r for record in records for r in record["rows"]]
+    if baseline is not None:
+        _same_protocol(first, baseline)
+        base = [r for r in baseline["rows"] if r["value"] == baseline["default"]]
+        if len(base) != 1:
+            raise ValueError(f"the baseline record has no row at its default "
+                             f"{baseline['field']} = {baseline['default']!r}")  # fmt: skip
+        rows.append({**base[0], "value": first["default"]})
+    return {**first, "rows": rows}
 
 
 def _loop_figures(record: dict, value) -> dict:
@@ -115,7 +131,8 @@ def decide_loop(record: dict, default, variant) -> dict:
 def _main_loop(args) -> int:
     if args.default is None:
         raise SystemExit("--loop takes loop.py records and --default VALUE --variant VALUE")
-    record = pooled_loop_record([json.load(open(path)) for path in args.records])
+    baseline = json.load(open(args.baseline)) if args.baseline else None
+    record = pooled_loop_record([json.load(open(path)) for path in args.records], baseline)
     verdict = decide_loop(record, args.default, args.variant)
     for value, f in verdict["figures"].items():
         print(f"{verdict['field']} = {value:>14}: success {f['success_rate']:.4f}  MAE X "
@@ -132,6 +149,9 @@ def main() -> int:
     parser.add_argument("records", nargs="+", help="agents.py JSON records, rows pooled")
     parser.add_argument("--loop", action="store_true",
                         help="one loop.py record; --default and --variant are its values")
+    parser.add_argument("--baseline", default=None,
+                        help="--loop: a record of another field whose default row (every field "
+                        "at its default) is the default row")  # fmt: skip
     parser.add_argument("--default", default=None,
                         help="the default's family name (agents.py: 'default') or value")
     parser.add_argument("--variant", required=True, help="the variant's family name or value")

@@ -22,9 +22,12 @@ import platform
 import statistics
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+import psutil
 
 import mowerlib
 from mowerlib.results import write_json_atomic
@@ -116,20 +119,75 @@ def on_processes(spec: SweepSpec, out: str, num_cpus: int) -> dict:
             "per_task": records}  # fmt: skip
 
 
+class CpuSampler(threading.Thread):
+    """The CPU seconds (user + system) of this process and of every process it starts, read
+    every `period_s` until stopped (a process's last reading before it exits counts): where a
+    run's CPU goes — the tasks' worker processes, Ray's own processes, the driver."""
+
+    def __init__(self, period_s: float = 0.5) -> None:
+        super().__init__(daemon=True)
+        self.period_s = period_s
+        self.me = psutil.Process()
+        self.own_start = self._own()
+        self.seen: dict[int, tuple[str, float]] = {}  # pid → (kind, CPU seconds)
+        self.halt = threading.Event()
+
+    def _own(self) -> float:
+        t = self.me.cpu_times()
+        return t.user + t.system
+
+    def run(self) -> None:
+        while not self.halt.wait(self.period_s):
+            self.sample()
+
+    def sample(self) -> None:
+        for proc in self.me.children(recursive=True):
+            try:
+                kind = self.kind(" ".join(proc.cmdline()))
+                t = proc.cpu_times()
+            except (psutil.NoSuchProcess, psutil.AccessDenied):
+                continue
+            self.seen[proc.pid] = (kind, t.user + t.system)
+
+    @staticmethod
+    def kind(cmdline: str) -> str:
+        if "default_worker.py" in cmdline or cmdline.startswith("ray::"):
+            return "ray_workers"
+        if "multiprocessing" in cmdline:
+            return "pool_workers"
+        return "ray_daemons" if "ray" in cmdline else "other"
+
+    def stop(self) -> dict:
+        self.sample()
+        self.halt.set()
+        totals: dict[str, float] = {}
+        for kind, cpu in self.seen.values():
+            totals[kind] = totals.get(kind, 0.0) + cpu
+        return {**{k: round(v, 1) for k, v in sorted(totals.items())},
+                "driver": round(self._own() - self.own_start, 1),  # this process's threads
+                "processes_seen": len(self.seen)}  # fmt: skip
+
+
 def one_round(spec: SweepSpec, num_cpus: int, processes: bool = False) -> dict:
     runs = {}
     for mode in ("sequential", "ray", *(("processes",) if processes else ())):
         with tempfile.TemporaryDirectory(prefix=f"sweep-{mode}-") as out:
             load0 = os.getloadavg()[0]
+            sampler = CpuSampler()
+            sampler.start()
             t0 = time.perf_counter()
             if mode == "processes":
                 summary = on_processes(spec, out, num_cpus)
             else:
                 summary = run_sweep(spec, out, num_cpus=num_cpus,
                                     sequential=mode == "sequential", progress=False)  # fmt: skip
+            wall = round(time.perf_counter() - t0, 1)
+            cpu = sampler.stop()
             seconds = [r["seconds"] for r in summary["per_task"] if r["seconds"]]
             runs[mode] = {
-                "wall_clock_s": round(time.perf_counter() - t0, 1),
+                "wall_clock_s": wall,
+                # CPU seconds by process kind (sampled every 0.5 s): what the cores did
+                "cpu_seconds": cpu,
                 "tasks": summary["tasks"],
                 "finished": summary["finished"],
                 "failed": summary["failed"],

@@ -43,14 +43,27 @@ class ControlConfig:
     # success, MAE θ and max θ) keeps 0.08; with perfect readings the same split
     # (results/tuning/slow_zone_m_agents.json: MAE θ 0.99° against 0.73°, 4 of 5 agents
     # better at 0.08)
-    slow_zone_mode: str = "keep_steering"  # or "best_slow": the policy's best slowest action
+    slow_zone_mode: str = "keep_curvature"  # the policy's action slowed along its own arc
+    # (ω scaled by v_slowest / v); "keep_steering": its steering rate at the slowest speed
+    # (which turns the mower up to 4× as much per metre); "best_slow": its best slowest
+    # action. keep_curvature, on random starts (benchmarks/tuning/RULES.md's loop rule, fixed
+    # before the runs; results/tuning/slow_zone_mode_agents_field.json: the five multi-seed
+    # agents, seeds 11–13 × 50, field detector, default reality): MAE X 0.444 against 0.451
+    # cm, MAE θ 0.909° against 1.194° for keep_steering (seed 1's agent 1.71° against
+    # 2.95°), success 0.993 both; and checked together with max_missed_in_row 3
+    # (max_missed_in_row_keep_curvature_{5,3}.json)
     # prediction past the latency, for the policy
     compensate_latency: bool = True  # feed the policy the readings predicted past the latency
     # fill missing (`MissingMarkers`)
-    max_missed_in_row: int = 5  # frames with both markers missing before the loop stops the mower
-    # On random starts (results/tuning/max_missed_in_row.json: seeds 11–13 × 50, field
-    # detector, default reality, the committed agent): 3 frames max θ 5.03°, 5 frames 9.64°,
-    # 10 frames 21.0°; 3 is the candidate, not yet confirmed over several agents
+    max_missed_in_row: int = 3  # frames with both markers missing before the loop stops the mower
+    # On random starts (benchmarks/tuning/RULES.md's loop rule, fixed before the runs; the
+    # five multi-seed agents, seeds 11–13 × 50, field detector, default reality): 3 frames
+    # against 5, results/tuning/max_missed_in_row_agents.json: MAE X 0.438 against 0.451 cm,
+    # MAE θ 1.107° against 1.194°, worst θ 11.2° against 25.0°, success 0.993 both; with
+    # slow_zone_mode keep_curvature (max_missed_in_row_keep_curvature_{5,3}.json): MAE X
+    # 0.431 against 0.444 cm, MAE θ 0.823° against 0.909°, success 0.993 both. (First, with
+    # the committed agent alone, max_missed_in_row.json: max θ 5.03° at 3, 9.64° at 5, 21.0°
+    # at 10.) A detection missing for longer than 0.6 s is a lost mower, not a noisy frame
     max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
     missing_marker: str = "predict"  # a missing marker's reading: "predict" (moved) or "hold"
     # the run

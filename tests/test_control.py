@@ -341,7 +341,7 @@ def test_latency_prediction_carries_the_pose_through_the_commands_in_flight():
 
 
 def test_slow_zone_keeps_the_steering_at_the_slowest_speed():
-    zone = SlowZone(ACTIONS, ControlConfig(slow_zone_m=0.08))
+    zone = SlowZone(ACTIONS, ControlConfig(slow_zone_m=0.08, slow_zone_mode="keep_steering"))
     assert zone.applies(0.93) and not zone.applies(0.91)
 
     class Fast:

@@ -65,6 +65,11 @@ class ControlConfig:
     # the committed agent alone, max_missed_in_row.json: max θ 5.03° at 3, 9.64° at 5, 21.0°
     # at 10.) A detection missing for longer than 0.6 s is a lost mower, not a noisy frame
     max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
+    # Measured (see `MissingMarkers`): the field detector lost a red stop button against a
+    # red body for the last half metre of a trial, and five frames stopped the mower 23 cm
+    # short. On random starts (results/tuning/max_one_missed_in_row_agents.json: the five
+    # multi-seed agents, seeds 11–13 × 50, field detector, default reality; RULES.md's loop
+    # rule) 5 frames gave the same trials as 15: kept
     missing_marker: str = "predict"  # a missing marker's reading: "predict" (moved) or "hold"
     # the run
     max_steps: int = MAX_EPISODE_STEPS  # 60 s at 5 Hz
@@ -77,6 +82,11 @@ class ControlConfig:
     # outliers there are far off, so any of 2–8 px does; 4 px, the value it had, is kept
     gate_jump_m: float = 0.15  # a reading whose pose jumps further than this is a miss (0: off)
     gate_turn_deg: float = 15.0  # ... or turns further than this in one frame (0: off)
+    # Both several times what the mower can do in a frame (0.2 m/s and 0.6 rad/s: 4 cm,
+    # 7°). On random starts (results/tuning/gate_jump_m_agents.json, gate_turn_deg_agents
+    # .json: the five multi-seed agents, seeds 11–13 × 50, field detector, default reality;
+    # RULES.md's loop rule) either gate off gave the same trials as on: nothing there for them
+    # to reject; kept as guards against outliers the validation starts do not show
 
     def __post_init__(self) -> None:
         if self.stop_rule not in STOP_RULES:

@@ -532,8 +532,13 @@ def test_dock_loads_an_agent_checkpoint(broker, tmp_path):
         assert wait_until(lambda: node.stopped and node.stop_reason == "controller_offline")
     commands = applies(node)
     assert len(commands) >= 2 and (commands[-1].v, commands[-1].omega) == (0.0, 0.0)
-    table = {tuple(a) for a in docking.action_array}
-    assert all((e.v, e.omega) in table for e in commands[:-1])  # the agent's own actions
+    # the agent's own actions, or near the line one slowed along its arc (keep_curvature)
+    table = docking.action_array
+    slowest = table[:, 0].min()
+    allowed = np.concatenate([table, np.c_[np.full(len(table), slowest),
+                                           table[:, 1] * slowest / table[:, 0]]])
+    assert all(np.isclose(allowed, (e.v, e.omega)).all(axis=1).any()
+               for e in commands[:-1]), [(e.v, e.omega) for e in commands]
 
 
 def test_rig_against_an_external_broker_and_a_node_in_another_process(broker, tmp_path):

@@ -147,6 +147,8 @@ class CpuSampler(threading.Thread):
                 t = proc.cpu_times()
             except (psutil.NoSuchProcess, psutil.AccessDenied):
                 continue
+            # a process read while it exits has an empty command line: keep its first kind
+            kind = self.seen[proc.pid][0] if proc.pid in self.seen else kind
             self.seen[proc.pid] = (kind, t.user + t.system)
 
     @staticmethod

@@ -41,9 +41,13 @@ def pooled(rows: list[dict], family: str, loop: str) -> dict:
         known = sorted({r["family"] for r in rows})
         raise ValueError(f"no {loop!r}-loop rows for family {family!r}; known: {known}")
     runs = [p for r in mine.values() for p in r["per_seed"]]
+    return {"agent_seeds": sorted(mine), **_pooled_runs(runs)}
+
+
+def _pooled_runs(runs: list[dict]) -> dict:
+    """Success, mean MAE X and θ, worst X and θ over runs (one per agent and seed)."""
     cell = lambda row, col: [p["table1"][row][col] for p in runs]  # noqa: E731
-    return {"agent_seeds": sorted(mine), "success_rate": float(np.mean([p["success_rate"]
-                                                                        for p in runs])),
+    return {"success_rate": float(np.mean([p["success_rate"] for p in runs])),
             "mae_x_cm": float(np.mean(cell("mae", "x_cm"))),
             "mae_theta_deg": float(np.mean(cell("mae", "theta_deg"))),
             "max_x_cm": float(np.max(cell("max_abs", "x_cm"))),
@@ -99,14 +103,9 @@ def _loop_figures(record: dict, value) -> dict:
         raise ValueError(f"{record['field']} = {value!r} must be one row of the records; "
                          f"their values: {known}")  # fmt: skip
     runs = rows[0]["per_seed"]
-    cell = lambda row, col: [p["table1"][row][col] for p in runs]  # noqa: E731
     return {"agents": sorted({p["agent"] for p in runs}),
             "seeds": sorted({p["seed"] for p in runs}), "runs": len(runs),
-            "success_rate": float(np.mean([p["success_rate"] for p in runs])),
-            "mae_x_cm": float(np.mean(cell("mae", "x_cm"))),
-            "mae_theta_deg": float(np.mean(cell("mae", "theta_deg"))),
-            "max_x_cm": float(np.max(cell("max_abs", "x_cm"))),
-            "max_theta_deg": float(np.max(cell("max_abs", "theta_deg"))),
+            **_pooled_runs(runs),
             "mae_theta_deg_per_agent": [float(np.mean([p["table1"]["mae"]["theta_deg"]
                                                        for p in runs if p["agent"] == a]))
                                         for a in sorted({p["agent"] for p in runs})]}  # fmt: skip

@@ -11,7 +11,10 @@ agents the pipeline trains, not only the committed one).
         --json results/tuning/slow_zone_m_agents.json
 
 `--set FIELD=VALUE` changes another field for every value (a pair of changes checked
-together). `none` is Python's None (for `slow_zone_m`: one step at the fastest speed). Per
+together); `--reality-set FIELD=VALUE` changes a `RealityConfig` field of the default
+reality (a study of a default's cost under harsher conditions, reported, not judged: the
+rules in RULES.md judge under the default reality). `none` is Python's None (for
+`slow_zone_m`: one step at the fastest speed). Per
 value, agent and seed: the success rate, Table I of `--n` starts of the `random` protocol
 (the paper's start box) and the mean signed final heading; the record keeps every figure and
 their mean over agents and seeds, and names the protocol and the seeds, so the default's
@@ -32,6 +35,7 @@ from _tuning import REALITY, VALIDATION_SEEDS, on_validation_starts  # benchmark
 from mowerlib.agent import Policy
 from mowerlib.control import ControlConfig
 from mowerlib.detect.infer import MarkerDetector
+from mowerlib.reality import RealityConfig
 from mowerlib.results import write_json_atomic
 
 
@@ -43,6 +47,18 @@ def _value(text: str):
     except ValueError:  # a word: e.g. stop_rule's "predictive" or "paper"
         return text
     return int(number) if number.is_integer() and "." not in text else number
+
+
+def _assignments(parser, flag: str, items: list[str], fields: set[str], kind: str) -> dict:
+    """`FIELD=VALUE` texts as {field: value}; a malformed text or an unknown field is a usage
+    error naming the known fields."""
+    changes = dict(item.split("=", 1) for item in items if "=" in item)
+    if len(changes) != len(items):
+        parser.error(f"{flag} takes FIELD=VALUE, got {items}")
+    for name in changes:
+        if name not in fields:
+            parser.error(f"{name!r} is not a {kind} field; the fields: {sorted(fields)}")
+    return {name: _value(text) for name, text in changes.items()}
 
 
 def main() -> int:
@@ -58,21 +74,26 @@ def main() -> int:
                         help="weights, or none for perfect readings")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                         help="another ControlConfig field changed for every value (repeatable)")
+    parser.add_argument("--reality-set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="a RealityConfig field of the default reality changed (repeatable)")
     parser.add_argument("--json", required=True)
     args = parser.parse_args()
     fields = {f.name for f in dataclasses.fields(ControlConfig)}
-    changes = dict(item.split("=", 1) for item in args.set if "=" in item)
-    if len(changes) != len(args.set):
-        parser.error(f"--set takes FIELD=VALUE, got {args.set}")
-    for name in [args.field, *changes]:
-        if name not in fields:
-            parser.error(f"{name!r} is not a ControlConfig field; the fields: {sorted(fields)}")
-    changes = {name: _value(text) for name, text in changes.items()}
+    changes = _assignments(parser, "--set", args.set, fields, "ControlConfig")
+    if args.field not in fields:
+        parser.error(f"{args.field!r} is not a ControlConfig field; the fields: {sorted(fields)}")
+    reality_changes = _assignments(parser, "--reality-set", args.reality_set,
+                                   {f.name for f in dataclasses.fields(RealityConfig)},
+                                   "RealityConfig")  # fmt: skip
+    try:
+        reality = dataclasses.replace(REALITY, **reality_changes)
+    except ValueError as err:  # RealityConfig checks its ranges
+        parser.error(f"--reality-set {reality_changes}: {err}")
     agents = sorted(p for pattern in (args.agent or ["results/agent.pt"])
                     for p in (glob.glob(pattern) or [pattern]))  # fmt: skip
     policies = {agent: Policy.load(agent) for agent in agents}  # loaded once for every value
     detector = None if args.detector == "none" else MarkerDetector.load(args.detector)
-    base = ControlConfig(assumed_latency_steps=REALITY.latency_steps, **changes)
+    base = ControlConfig(assumed_latency_steps=reality.latency_steps, **changes)
     rows = []
     for text in args.values:
         value = _value(text)
@@ -81,7 +102,8 @@ def main() -> int:
         t0 = time.perf_counter()
         for agent, policy in policies.items():
             per_seed += [{"agent": agent, **f} for f in on_validation_starts(
-                policy, control, detector, args.seeds, args.n, args.protocol)]  # fmt: skip
+                policy, control, detector, args.seeds, args.n, args.protocol,
+                reality)]  # fmt: skip
         mean = {row: {col: float(np.mean([p["table1"][row][col] for p in per_seed]))
                       for col in ("x_cm", "y_cm", "theta_deg")}
                 for row in ("max_abs", "mae", "rmse")}  # fmt: skip
@@ -105,7 +127,8 @@ def main() -> int:
         write_json_atomic(args.json, {
             "command": "python benchmarks/tuning/loop.py " + " ".join(sys.argv[1:]),
             "field": args.field, "protocol": args.protocol, "seeds": args.seeds, "n": args.n,
-            "agents": agents, "detector": args.detector, "reality": "default",
+            "agents": agents, "detector": args.detector,
+            "reality": {"default": reality_changes} if reality_changes else "default",
             "default": getattr(ControlConfig(), args.field), "set": changes, "rows": rows,
             "complete": len(rows) == len(args.values)})  # fmt: skip
     return 0

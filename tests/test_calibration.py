@@ -127,3 +127,8 @@ def test_dock_takes_a_camera_file(tmp_path):
     assert loop.policy_geometry.config == NOMINAL  # the training camera, for re-projection
     plain, _ = _build_loop(parser.parse_args(base))
     assert plain.policy_geometry is None and plain.geometry.config == NOMINAL
+    assert plain.config.max_missed_in_row == ControlConfig().max_missed_in_row
+    patient, _ = _build_loop(parser.parse_args([*base, "--max-missed-in-row", "5"]))
+    assert patient.config.max_missed_in_row == 5
+    with pytest.raises(ValueError, match="max_missed_in_row must be ≥ 1, got 0"):
+        _build_loop(parser.parse_args([*base, "--max-missed-in-row", "0"]))

@@ -63,7 +63,12 @@ class ControlConfig:
     # slow_zone_mode keep_curvature (max_missed_in_row_keep_curvature_{5,3}.json): MAE X
     # 0.431 against 0.444 cm, MAE θ 0.823° against 0.909°, success 0.993 both. (First, with
     # the committed agent alone, max_missed_in_row.json: max θ 5.03° at 3, 9.64° at 5, 21.0°
-    # at 10.) A detection missing for longer than 0.6 s is a lost mower, not a noisy frame
+    # at 10.) A detection missing for longer than 0.6 s is a lost mower, not a noisy frame.
+    # Its cost where detections drop out often (reported, not judged; perfect readings with
+    # each marker dropped at random, the same agents and starts;
+    # results/tuning/max_missed_in_row_drop{20,40}.json): 20 % dropped, 3 / 4 / 5 frames dock
+    # 95.7 / 95.7 / 97.5 %; 40 % dropped, 61.1 / 72.8 / 79.9 %. A camera that loses the
+    # markers that often wants a larger limit (`mowerlib evaluate`/`dock` take the config)
     max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
     # Measured (see `MissingMarkers`): the field detector lost a red stop button against a
     # red body for the last half metre of a trial, and five frames stopped the mower 23 cm

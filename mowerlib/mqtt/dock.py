@@ -60,6 +60,10 @@ def add_dock_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=5.0, help="commands per second (5 Hz)")
     parser.add_argument("--max-steps", type=int, default=300, help="frames before giving up")
     parser.add_argument("--stop-rule", choices=("predictive", "paper"), default="predictive")
+    parser.add_argument("--max-missed-in-row", type=int, default=None,
+                        help="frames with both markers missing before the mower is stopped "
+                             "(default: ControlConfig's 3; a camera that loses the markers "
+                             "often wants more, see results/tuning/max_missed_in_row_drop40.json)")
     parser.add_argument("--camera-file", default=None,
                         help="the installed camera, from `mowerlib calibrate` (default: the "
                              "camera the agent was trained with)")
@@ -99,8 +103,9 @@ def _build_loop(args: argparse.Namespace):
         policy = Policy.load(args.agent)
         actions = policy.action_table
         geometry = policy.docking_config.geometry
+    limits = {} if args.max_missed_in_row is None else {"max_missed_in_row": args.max_missed_in_row}
     config = ControlConfig(max_steps=args.max_steps, stop_rule=args.stop_rule,
-                           dt_s=1.0 / args.rate)  # fmt: skip
+                           dt_s=1.0 / args.rate, **limits)  # fmt: skip
     if args.camera_file is None:
         return ControlLoop(policy, actions, geometry, reader=reader, config=config), size
     from mowerlib.control.calibration import load_camera_file

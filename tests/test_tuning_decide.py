@@ -44,6 +44,7 @@ def test_the_rule_needs_the_same_five_agent_seeds_and_known_families():
     (["agent_defaults_no_lr_decay_five.json"], "default", "no lr decay"),
     (["agent_defaults_perturbed_five.json", "agent_defaults_no_lr_decay_five.json"],
      "default", "perturbed readings"),
+    (["phase_thresholds_five.json"], "default", "every phase to budget"),
 ])
 def test_the_committed_five_seed_records_keep_the_defaults(records, default, variant):
     rows = [r for name in records

@@ -111,7 +111,14 @@ class CurriculumConfig:
     −150 … −125, passing −150 after 0–2M steps. In phase 4 the return stopped tracking
     precision (its average at the best snapshots ranged from −210 to −130: inside the bonus
     zone the reward is flat), so the final phase trains to its budget and
-    `select_best_policy` keeps its best snapshot."""
+    `select_best_policy` keeps its best snapshot. Checked on random starts
+    (results/tuning/phase_thresholds_five.json, by the agent rule of
+    benchmarks/tuning/RULES.md written before the runs; sweeps/tuning_phase_thresholds.yaml
+    trains every phase to its budget on agent seeds 0–4; validation seeds 11–13 × 100,
+    perfect readings, default reality, the default loop): 100 % docked both, MAE X 0.419
+    against 0.537 cm and MAE θ 0.689° against 0.741° for every phase to its budget (max θ
+    3.16° against 4.04°; through the paper's plain loop 80.5 % against 75.0 % docked), so the
+    thresholds stay; they also save 3.0M of the 13.5M env steps (seed 0)."""
     phase_max_env_steps: tuple[int, ...] = (2_500_000, 2_500_000, 2_500_000, 6_000_000)
     """env steps (summed over sub-envs) after which a phase ends even below its threshold;
     the final phase's budget is where the precision comes from (the best snapshots came

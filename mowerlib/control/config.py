@@ -68,7 +68,7 @@ class ControlConfig:
     # each marker dropped at random, the same agents and starts;
     # results/tuning/max_missed_in_row_drop{20,40}.json): 20 % dropped, 3 / 4 / 5 frames dock
     # 95.7 / 95.7 / 97.5 %; 40 % dropped, 61.1 / 72.8 / 79.9 %. A camera that loses the
-    # markers that often wants a larger limit (`mowerlib evaluate`/`dock` take the config)
+    # markers that often wants a larger limit (`mowerlib dock --max-missed-in-row N`)
     max_one_missed_in_row: int = 15  # frames with one marker missing before it stops (3 s)
     # Measured (see `MissingMarkers`): the field detector lost a red stop button against a
     # red body for the last half metre of a trial, and five frames stopped the mower 23 cm

@@ -95,3 +95,14 @@ def test_a_baseline_record_gives_the_default_row_of_another_field():
     assert [r["value"] for r in record["rows"]] == [0, 0.15]
     verdict = decide.decide_loop(record, 0.15, 0)
     assert verdict["figures"]["0.15"]["mae_theta_deg"] == 1.0 and not verdict["replaces_default"]
+
+
+def test_every_tuning_record_names_random_starts_from_the_validation_seeds():
+    """No record under results/tuning/ comes from the paper90 grid or a run seed: each names
+    a random-start protocol and the validation seeds (the tuning rule of RULES.md)."""
+    records = sorted((PROJECT_ROOT / "results" / "tuning").glob("**/*.json"))
+    assert len(records) >= 20
+    for path in records:
+        record = json.loads(path.read_text())
+        assert record["protocol"].startswith("random"), (path.name, record["protocol"])
+        assert record["seeds"] == [11, 12, 13], (path.name, record["seeds"])

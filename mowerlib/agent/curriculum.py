@@ -98,8 +98,8 @@ class CurriculumConfig:
     against 1500 (seed 3's agent missed one), MAE X 0.40 against 0.42 cm, MAE θ 0.77° against
     0.99°, max θ 7.37° against 4.79°: by the same rule it does not replace this box, which
     stays. (The five-seed check was run after the paper-box agents' paper90 report showed
-    seed 3's failures; that report is kept in results/tuning/paper_box_multiseed_summary.json,
-    the agents in results/tuning/paper-box-agents/.)"""
+    seed 3's failures; that report is kept in results/paper-box-paper90/summary.json,
+    the agents in results/paper-box-paper90/agents/.)"""
     phase_thresholds: tuple[float | None, ...] = (-260.0, -130.0, -150.0, None)
     """moving-average episode return (over `return_window` episodes of the phase, ε-greedy,
     training starts) that ends each phase; None: the phase runs its whole budget. Chosen

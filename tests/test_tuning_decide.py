@@ -80,6 +80,14 @@ def test_the_loop_rule_needs_no_worse_everywhere_and_better_somewhere():
         decide.decide_loop(_loop_record({"a": (1, 1, 1), "b": (1, 1, 1)}), "a", "c")
 
 
+def test_the_loop_rule_refuses_a_study_under_a_changed_reality():
+    record = _loop_record({"a": (1.0, 0.40, 1.0), "b": (1.0, 0.30, 0.9)})
+    assert decide.decide_loop({**record, "reality": "default"}, "a", "b")["replaces_default"]
+    harsh = {**record, "reality": {"default": {"drop_probability": 0.4}}}
+    with pytest.raises(ValueError, match="judges records made under the default reality"):
+        decide.decide_loop(harsh, "a", "b")
+
+
 def test_loop_records_pool_only_one_protocol():
     a = {**_loop_record({"a": (1.0, 0.40, 1.0)}), "n": 50, "seeds": [11, 12, 13]}
     b = {**_loop_record({"b": (1.0, 0.40, 0.9)}), "n": 50, "seeds": [11, 12, 13]}

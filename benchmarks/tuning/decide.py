@@ -112,7 +112,12 @@ def _loop_figures(record: dict, value) -> dict:
 
 
 def decide_loop(record: dict, default, variant) -> dict:
-    """The loop rule on one `loop.py` record: both values' pooled figures and the verdict."""
+    """The loop rule on one `loop.py` record: both values' pooled figures and the verdict.
+    The rule judges under the default reality only; a study under a changed one
+    (`loop.py --reality-set`) is reported, not judged (RULES.md)."""
+    if record.get("reality", "default") != "default":
+        raise ValueError(f"the loop rule judges records made under the default reality; this "
+                         f"one changed it ({record['reality']!r}): report it, do not decide by it")
     figures = {str(v): _loop_figures(record, v) for v in (default, variant)}
     d, v = figures[str(default)], figures[str(variant)]
     if d["agents"] != v["agents"] or len(d["agents"]) != len(FIVE_SEEDS):

@@ -121,3 +121,66 @@ def test_world_config_errors_name_the_value():
         MujocoWorldConfig(timestep_s=0.003)
     with pytest.raises(ValueError, match="bumps_amplitude_m"):
         MujocoWorldConfig(bumps_amplitude_m=-0.01)
+
+
+def test_the_nominal_world_builds_the_same_model_text_as_before_the_variations():
+    """Zero slope, lag and asymmetry add nothing to the MJCF (the committed records stand)."""
+    from mowerlib.world.mujoco.model import mjcf_xml
+
+    text = mjcf_xml(world=MujocoWorldConfig())
+    assert "gravity=" not in text
+    assert text.count(f'size="{MujocoWorldConfig().wheel_radius_m:.9g} ') == 2
+
+
+def test_each_variation_changes_the_physics_it_names():
+    """Unequal tyres turn a straight command; a motor lag slows the first period; a slope
+    makes gravity pull along the lawn; a heavier chassis is heavier; the names are checked."""
+    from mowerlib.world.mujoco.variations import VARIATIONS, variation_world
+
+    def drive(name, v, omega, seconds):
+        mower = MujocoMower((0.0, -0.5, 0.0), build_model(world=variation_world(name)))
+        y0, th0 = mower.pose[1], mower.pose[2]
+        mower.run(v, omega, seconds)
+        return mower, mower.pose[1] - y0, mower.pose[2] - th0
+
+    _, _, turn_nominal = drive("nominal", 0.1, 0.0, 2.0)
+    _, _, turn_unequal = drive("wheel_asymmetry", 0.1, 0.0, 2.0)
+    assert abs(turn_nominal) < math.radians(0.05) < math.radians(0.3) < abs(turn_unequal), (
+        f"straight 2 s: nominal turned {math.degrees(turn_nominal):.3f}°, unequal tyres "
+        f"{math.degrees(turn_unequal):.3f}°"
+    )
+    # the larger left tyre drives the left side faster: the mower turns right (θ falls)
+    assert turn_unequal < 0
+    _, dy_nominal, _ = drive("nominal", 0.1, 0.0, 0.2)
+    lagging, dy_lag, _ = drive("motor_lag", 0.1, 0.0, 0.2)
+    assert dy_lag < 0.7 * dy_nominal, f"first 0.2 s: {dy_lag:.4f} m lagged, {dy_nominal:.4f} m"
+    assert lagging.setpoint.tolist() != lagging.target.tolist()
+    slope = build_model(world=variation_world("slope"))
+    gx, gy, gz = slope.model.opt.gravity
+    assert gx == pytest.approx(9.81 * math.sin(math.radians(5.0))) and gy == pytest.approx(0)
+    assert gz == pytest.approx(-9.81 * math.cos(math.radians(5.0)))
+    import mujoco
+
+    heavy = mujoco.mj_getTotalmass(build_model(world=variation_world("heavy")).model)
+    nominal = mujoco.mj_getTotalmass(build_model().model)
+    assert heavy - nominal == pytest.approx(25.5 - 17.0)
+    assert set(VARIATIONS) == {"low_friction", "heavy", "slope", "bumps", "wheel_asymmetry",
+                               "motor_lag"}  # fmt: skip
+    with pytest.raises(ValueError, match="unknown MuJoCo variation 'icy'.*low_friction"):
+        variation_world("icy")
+    with pytest.raises(ValueError, match="slope_deg"):
+        MujocoWorldConfig(slope_deg=50.0)
+    with pytest.raises(ValueError, match="wheel_radius_asymmetry"):
+        MujocoWorldConfig(wheel_radius_asymmetry=0.7)
+    with pytest.raises(ValueError, match="motor_lag_s"):
+        MujocoWorldConfig(motor_lag_s=-0.1)
+
+
+def test_a_variation_is_an_option_of_the_mujoco_world_only():
+    from mowerlib.evaluate.worlds import make_world
+
+    assert make_world("mujoco", variation="motor_lag").setup.world.motor_lag_s == 0.15
+    with pytest.raises(ValueError, match="world 'kinematic' takes no variation"):
+        make_world("kinematic", variation="heavy")
+    with pytest.raises(ValueError, match="bumps_m .* or a variation"):
+        make_world("mujoco", variation="heavy", bumps_m=0.01)

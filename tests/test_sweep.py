@@ -243,3 +243,40 @@ def test_the_mujoco_stage_runs_the_held_out_world_and_is_the_table(tmp_path):
     assert all((Path(t["dir"]) / "world.json").is_file() for t in summary["per_task"])
     per_seed = [r["table1"]["max_abs"]["x_cm"] for r in records]
     assert summary["table1"]["max_abs"]["x_cm"]["values"] == per_seed
+
+
+def test_agents_from_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_group(tmp_path):
+    """`agents_from` takes each seed's agent from another sweep's finished agent stage
+    (not trained again); a grid over seed × variation gives one Table I per variation,
+    each over its seeds; a seed with no agent there is refused, naming the folder."""
+    import shutil
+
+    trained = tmp_path / "trained"
+    for seed in (0, 1):
+        folder = trained / "points" / point_id({"seed": seed}) / "agent"
+        folder.mkdir(parents=True)
+        shutil.copyfile(AGENT, folder / "agent.pt")
+        (folder / "record.json").write_text(json.dumps(
+            {"stage": "agent", "status": "finished", "figures": {"agent": "agent.pt"}}))
+    spec = {"name": "var", "stages": ["mujoco"],
+            "grid": {"seed": [0, 1], "variation": ["heavy", "wheel_asymmetry"]},
+            "params": {"mujoco": {"agents_from": str(trained), "protocol": "random", "n": 1,
+                                  "reality": "default", "detector": "none"}},
+            "max_retries": 0, "aggregate": "table1"}  # fmt: skip
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    summary = run_sweep(load_spec(tmp_path / "spec.json"), tmp_path / "out", sequential=True,
+                        progress=False)  # fmt: skip
+    assert (summary["tasks"], summary["finished"]) == (4, 4), summary["per_task"]
+    groups = summary["groups"]
+    assert sorted(groups) == ["variation=heavy", "variation=wheel_asymmetry"]
+    assert all(g["n_seeds"] == 2 and g["seeds"] == [0, 1] for g in groups.values())
+    worlds = {t["point"]["variation"]: json.loads((Path(t["dir"]) / "world.json").read_text())
+              for t in summary["per_task"]}  # fmt: skip
+    assert worlds["heavy"]["physics"]["chassis_mass_kg"] == 25.5
+    assert worlds["wheel_asymmetry"]["physics"]["wheel_radius_asymmetry"] == 0.03
+    spec["grid"] = {"seed": [2]}
+    (tmp_path / "spec2.json").write_text(json.dumps(spec))
+    broken = run_sweep(load_spec(tmp_path / "spec2.json"), tmp_path / "out2", sequential=True,
+                       progress=False)  # fmt: skip
+    assert broken["finished"] == 0
+    assert "no finished agent stage for seed 2" in json.dumps(broken["per_task"])

@@ -43,6 +43,8 @@ twice the ideal's; then 10 × 2 × 300 trials at ~11 s of CPU per 100) is about 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -63,9 +65,19 @@ SMOKE = {"phase_env_steps": 4096, "num_envs": 64, "n": 10, "learning_starts": 20
 
 
 def train_agent(path: Path, family: str, seed: int, dynamics: str, args) -> dict:
-    """Train (or reuse) one agent; the training's figures."""
+    """Train (or reuse) one agent; the training's figures. With `--default-agents`, the
+    default family's agent is copied from that sweep's `seed=<seed>-*/agent/agent.pt` (the
+    same curriculum defaults and seed), named with its sha256 in the record."""
     if path.exists():
         return {"reused": True}
+    if family == "default" and args.default_agents:
+        found = sorted(Path(args.default_agents).glob(f"seed={seed}-*/agent/agent.pt"))
+        if len(found) != 1:
+            raise SystemExit(f"--default-agents {args.default_agents}: expected one "
+                             f"seed={seed}-*/agent/agent.pt, found {len(found)}")  # fmt: skip
+        shutil.copyfile(found[0], path)
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        return {"reused": True, "copied_from": str(found[0]), "sha256": digest}
     config = CurriculumConfig.for_run(seed, num_envs=args.num_envs,
                                       phase_max_env_steps=args.phase_env_steps,
                                       learning_starts=args.learning_starts,
@@ -146,6 +158,9 @@ def main() -> int:
         default="mujoco-ranges",
         help="the ranges trained on and judged on (a preset or a JSON file)",
     )
+    parser.add_argument("--default-agents", default=None, help="a sweep's points folder "
+                        "whose agent stage trained the default family (e.g. "
+                        "results/multiseed/points): copied instead of trained again")  # fmt: skip
     parser.add_argument("--validation-seeds", type=int, nargs="+", default=list(VALIDATION_SEEDS))
     parser.add_argument("--n", type=int, default=None, help="random starts per validation seed "
                         "(default 100; --smoke: 10)")  # fmt: skip

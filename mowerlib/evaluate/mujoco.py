@@ -37,6 +37,7 @@ from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig, check_c
 from mowerlib.world.mujoco.model import build_model
 from mowerlib.world.mujoco.plant import MujocoMower
 from mowerlib.world.mujoco.remote import RemoteBody, world_message
+from mowerlib.world.mujoco.variations import variation_world
 
 __all__ = ["MujocoSetup", "mujoco_setup", "run_mujoco", "run_mujoco_serial", "describe_mujoco"]
 
@@ -56,13 +57,17 @@ def mujoco_setup(
     detector=None, reality: str = "default", bumps_m: float = 0.0,
     control: ControlConfig | None = None, scene: SceneConfig | None = None,
     install=None, camera=None, transport: str = "inproc", broker: str | None = None,
-    workers: int | None = None,
+    workers: int | None = None, variation: str | None = None,
 ) -> MujocoSetup:  # fmt: skip
     """The setup of a MuJoCo evaluation: flat ground, or bumps of `bumps_m` peak height;
+    `variation`: a named physics variation (`mowerlib.world.mujoco.variations`);
     `install` / `camera`: the camera as installed and what the software knows of it (as
     `LoopSetup`'s, `GeometryConfig`s); `transport="mqtt"`: the mower node hosts the physics,
     through a private Mosquitto (or the lockstep node at `broker`)."""
-    world = MujocoWorldConfig(bumps_amplitude_m=bumps_m)
+    if bumps_m and variation not in (None, "nominal"):
+        raise ValueError(f"give bumps_m ({bumps_m!r}) or a variation ({variation!r}), not "
+                         "both: the variation sets the world's physics")  # fmt: skip
+    world = variation_world(variation, MujocoWorldConfig(bumps_amplitude_m=bumps_m))
     control = control or ControlConfig(assumed_latency_steps=world.command_latency_steps)
     return MujocoSetup(detector=detector, reality=load_reality(reality), control=control,
                        install=install, camera=camera, world=world,

@@ -53,10 +53,11 @@ class World:
 
 
 def _training(detector=None, style=None, reality="ideal", control=None, install=None,
-              camera=None, bumps_m=0.0, workers=None, dynamics=None) -> World:  # fmt: skip
+              camera=None, bumps_m=0.0, workers=None, dynamics=None,
+              variation=None) -> World:  # fmt: skip
     given = {"detector": detector, "style": style, "install": install, "camera": camera,
              "control": control, "bumps_m": bumps_m or None, "workers": workers,
-             "dynamics": dynamics,
+             "dynamics": dynamics, "variation": variation,
              "reality": None if str(reality) == "ideal" else reality}  # fmt: skip
     _refuse_options("training", given)
     why = ("the training env (perfect readings, no reality model) has no transport: use the "
@@ -67,8 +68,9 @@ def _training(detector=None, style=None, reality="ideal", control=None, install=
 
 
 def _kinematic(detector=None, style=None, reality="ideal", control=None, install=None,
-               camera=None, bumps_m=0.0, workers=None, dynamics=None) -> World:  # fmt: skip
-    _refuse_options("kinematic", {"bumps_m": bumps_m or None})
+               camera=None, bumps_m=0.0, workers=None, dynamics=None,
+               variation=None) -> World:  # fmt: skip
+    _refuse_options("kinematic", {"bumps_m": bumps_m or None, "variation": variation})
     reality = load_reality(reality)
     setup = LoopSetup(detector=detector, style=style or "field", reality=reality,
                       install=install, camera=camera, workers=workers, dynamics=dynamics,
@@ -87,9 +89,10 @@ def _kinematic(detector=None, style=None, reality="ideal", control=None, install
 
 
 def _mujoco(detector=None, style=None, reality="default", control=None, install=None,
-            camera=None, bumps_m: float = 0.0, workers=None, dynamics=None) -> World:  # fmt: skip
-    """The MuJoCo world: its setup (`mowerlib.evaluate.mujoco.mujoco_setup`), the loop
-    configured for the world's command latency."""
+            camera=None, bumps_m: float = 0.0, workers=None, dynamics=None,
+            variation=None) -> World:  # fmt: skip
+    """The MuJoCo world: its setup (`mowerlib.evaluate.mujoco.mujoco_setup`; `variation` a
+    named physics variation), the loop configured for the world's command latency."""
     from mowerlib.evaluate.mujoco import mujoco_setup
 
     _refuse_options("mujoco", {"dynamics": dynamics})  # its physics is its dynamics
@@ -97,7 +100,7 @@ def _mujoco(detector=None, style=None, reality="default", control=None, install=
         raise ValueError(f"world 'mujoco' takes no style (given: style={style!r}): MuJoCo "
                          "renders its own scene")  # fmt: skip
     setup = mujoco_setup(detector, reality, bumps_m, control=control, install=install,
-                         camera=camera, workers=workers)  # fmt: skip
+                         camera=camera, workers=workers, variation=variation)  # fmt: skip
     why = ("the docking behaviour is not built for the MuJoCo world (no charging contact "
            "there yet)")
     return World("mujoco", "mujoco", setup, setup.world.command_latency_steps,
@@ -124,7 +127,8 @@ def make_world(name: str, **options) -> World:
     """The world `name` with `options`: detector (weights or a detector), style, reality
     (ideal | default | a file | a RealityConfig), control, install and camera
     (`GeometryConfig`s: the camera as installed, what the software knows of it), bumps_m
-    (MuJoCo's ground), workers (processes for in-process trials, `mowerlib.evaluate.pool`;
+    (MuJoCo's ground), variation (MuJoCo's physics: `mowerlib.world.mujoco.variations`),
+    workers (processes for in-process trials, `mowerlib.evaluate.pool`;
     None: one per CPU), dynamics (the kinematic plant's drive dynamics, `LoopSetup`); an
     option a world does not take is refused, naming it."""
     if name not in WORLDS:

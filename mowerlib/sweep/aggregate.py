@@ -10,6 +10,9 @@ from mowerlib.sweep.task import SweepTask
 __all__ = ["AGGREGATES", "aggregate_table1", "aggregate_robustness"]
 
 
+_SEED_KEYS = ("seed", "run_seed")  # what a group's runs differ in
+
+
 def _evaluations(tasks: list[SweepTask], stage: str = "evaluate") -> list[tuple[dict, dict]]:
     return [(t.point, t.record["figures"]) for t in tasks if t.stage == stage]
 
@@ -20,8 +23,17 @@ def aggregate_table1(stages: tuple[str, ...], tasks: list[SweepTask]) -> dict:
     a Wilson interval; how many runs are at or below the paper in every cell. The same for
     the `perfect` stage (perfect readings in the training env) under `perfect`, and the
     detector stage's figures per seed under `detector`, when the spec has them. A spec
-    without an `evaluate` stage takes its `mujoco` stage (the MuJoCo world) as the table."""
-    out = _table1_over(_evaluations(tasks, "evaluate" if "evaluate" in stages else "mujoco"))
+    without an `evaluate` stage takes its `mujoco` stage (the MuJoCo world) as the table.
+    A grid with keys besides the seed (a variation, a controller) gives one such table per
+    group of points that differ only in their seed, under `groups` ("key=value,…")."""
+    runs = _evaluations(tasks, "evaluate" if "evaluate" in stages else "mujoco")
+    groups: dict[str, list] = {}
+    for point, fig in runs:
+        label = ",".join(f"{k}={point[k]}" for k in sorted(point) if k not in _SEED_KEYS)
+        groups.setdefault(label, []).append((point, fig))
+    if len(groups) > 1:
+        return {"groups": {label: _table1_over(group) for label, group in sorted(groups.items())}}
+    out = _table1_over(runs)
     if "perfect" in stages:
         out["perfect"] = _table1_over(_evaluations(tasks, "perfect"))
     if "detector" in stages:

@@ -14,7 +14,7 @@ from mowerlib.sweep.aggregate import AGGREGATES
 
 __all__ = ["SweepSpec", "load_spec", "stage_params", "point_id", "PATH_PARAMS"]
 
-PATH_PARAMS = ("agent", "detector")  # stage arguments that name a file
+PATH_PARAMS = ("agent", "detector", "agents_from")  # stage arguments that name a path
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,8 @@ def load_spec(path: str | Path) -> SweepSpec:
     params = {stage: dict(p or {}) for stage, p in (data.get("params") or {}).items()}
     for p in params.values():  # files named relative to where the sweep is started
         for key in PATH_PARAMS:
-            if isinstance(p.get(key), str) and not Path(p[key]).is_absolute():
+            value = p.get(key)  # "none" (no detector: perfect readings) names no file
+            if isinstance(value, str) and value != "none" and not Path(value).is_absolute():
                 p[key] = str(Path.cwd() / p[key])
     data["params"] = params
     try:

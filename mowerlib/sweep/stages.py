@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from mowerlib.results import repo_relative, to_jsonable, write_json_atomic
+from mowerlib.sweep.spec import point_id
 
 __all__ = ["STAGES", "run_task", "finished_record"]
 
@@ -105,10 +106,23 @@ def _upstream_file(inputs: Mapping, stage: str) -> str | None:
     return str(Path(record["dir"]) / record["figures"][stage])
 
 
-def _agent_file(inputs: Mapping, params: Mapping, stage: str) -> str:
+def _agent_file(inputs: Mapping, params: Mapping, stage: str, point: Mapping) -> str:
+    """The point's agent: an agent stage upstream, `params.agent`, or the finished agent
+    stage of the point with the same seed in the sweep folder `params.agents_from` (the
+    same agents, not trained again)."""
     agent = _upstream_file(inputs, "agent") or params.get("agent")
+    if agent is None and params.get("agents_from"):
+        seed_point = {"seed": _seed(point, params)}
+        folder = Path(params["agents_from"]) / "points" / point_id(seed_point) / "agent"
+        record = finished_record(folder)
+        if record is None:
+            raise ValueError(f"{stage}: agents_from {params['agents_from']} has no finished "
+                             f"agent stage for seed {seed_point['seed']} ({folder}); run "
+                             "that sweep first")  # fmt: skip
+        agent = str(folder / record["figures"]["agent"])
     if agent is None:
-        raise ValueError(f"{stage} needs an agent: an agent stage upstream, or params.agent")
+        raise ValueError(f"{stage} needs an agent: an agent stage upstream, params.agent, "
+                         "or params.agents_from")  # fmt: skip
     return agent
 
 
@@ -130,7 +144,8 @@ def stage_evaluate(point, params, inputs, out: Path) -> dict:
     reality; returns its summary."""
     detector = _upstream_file(inputs, "detector") or params.get("detector")
     controller = point.get("controller", params.get("controller", "ddqn"))
-    agent = _agent_file(inputs, params, "evaluate") if controller == "ddqn" else controller
+    agent = (_agent_file(inputs, params, "evaluate", point) if controller == "ddqn"
+             else controller)  # fmt: skip
     style = params.get("style", "field") if detector else None
     return _evaluate(point, params, out, "kinematic", agent,
                      seed=int(point.get("run_seed", _seed(point, params))),
@@ -141,25 +156,27 @@ def stage_evaluate(point, params, inputs, out: Path) -> dict:
 def stage_perfect(point, params, inputs, out: Path) -> dict:
     """The upstream agent (or `params.agent`) in the training env with perfect readings, as
     notebook 02 checks it."""
-    return _evaluate(point, params, out, "training", _agent_file(inputs, params, "perfect"),
-                     seed=_seed(point, params))
+    agent = _agent_file(inputs, params, "perfect", point)
+    return _evaluate(point, params, out, "training", agent, seed=_seed(point, params))
 
 
 def stage_mujoco(point, params, inputs, out: Path) -> dict:
     """The MuJoCo world (the held-out one) with this point's agent (upstream, or
     `params.agent`) or controller, the MuJoCo detector (`params.detector`, default the
-    committed `results/detector-mujoco.pt`; "none": perfect readings), the reality and the
-    ground's `bumps_m`; the trials seeded by the point's seed; returns its summary."""
+    committed `results/detector-mujoco.pt`; "none": perfect readings), the reality, the
+    ground's `bumps_m` and the physics `variation` (`mowerlib.world.mujoco.variations`); the
+    trials seeded by the point's seed; returns its summary."""
     from mowerlib.results import PROJECT_ROOT
 
     controller = point.get("controller", params.get("controller", "ddqn"))
-    agent = _agent_file(inputs, params, "mujoco") if controller == "ddqn" else controller
+    agent = _agent_file(inputs, params, "mujoco", point) if controller == "ddqn" else controller
     detector = params.get("detector", str(PROJECT_ROOT / "results" / "detector-mujoco.pt"))
     return _evaluate(point, params, out, "mujoco", agent,
                      seed=int(point.get("run_seed", _seed(point, params))),
                      reality=_reality_file(point, params, out),
                      detector=None if detector == "none" else detector,
-                     bumps_m=float(point.get("bumps_m", params.get("bumps_m", 0.0))))  # fmt: skip
+                     bumps_m=float(point.get("bumps_m", params.get("bumps_m", 0.0))),
+                     variation=point.get("variation", params.get("variation")))  # fmt: skip
 
 
 STAGES: dict[str, Callable] = {

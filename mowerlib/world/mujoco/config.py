@@ -36,6 +36,8 @@ class MujocoWorldConfig:
     wheel_speed_integral_gain: float = 200.0  # N·m/rad, its integral gain (encoder PI loop)
     wheel_armature_kgm2: float = 0.02  # kg·m², the geared motor's rotor inertia at the wheel
     max_wheel_speed_rad_s: float = 6.0  # rad/s, the motor's speed limit (ctrlrange)
+    motor_lag_s: float = 0.0  # s, first-order lag of each wheel's speed set-point; 0: none
+    wheel_radius_asymmetry: float = 0.0  # (r_left − r_right) / r; the software assumes r
     skid_forward_m: float = 0.50  # m ahead of the rear axle
     skid_radius_m: float = 0.03  # m, a low-friction front skid (frictionless contact)
     # tyre and ground
@@ -44,6 +46,10 @@ class MujocoWorldConfig:
     bumps_amplitude_m: float = 0.0  # peak |height|; 0: flat
     bumps_length_m: float = 0.15  # m, correlation length of the bumps
     bumps_seed: int = 0
+    # a lawn tilted by this angle (gravity tilted: the station and its camera stand on the
+    # same plane), falling towards the azimuth (from +X about +Z)
+    slope_deg: float = 0.0
+    slope_azimuth_deg: float = 0.0
     # simulation
     timestep_s: float = 0.002  # s, physics step (the issue: 2 ms or finer)
     integrator: str = "Euler"  # MuJoCo's semi-implicit Euler (the speed loop is explicit)
@@ -60,6 +66,13 @@ class MujocoWorldConfig:
                 raise ValueError(
                     f"MujocoWorldConfig.{name} must be > 0, got {getattr(self, name)!r}"
                 )
+        if self.motor_lag_s < 0:
+            raise ValueError(f"motor_lag_s must be ≥ 0 s, got {self.motor_lag_s!r}")
+        if not abs(self.wheel_radius_asymmetry) < 0.5:
+            raise ValueError(f"wheel_radius_asymmetry must be within ±0.5 (a fraction of "
+                             f"wheel_radius_m), got {self.wheel_radius_asymmetry!r}")
+        if not 0 <= self.slope_deg < 45:
+            raise ValueError(f"slope_deg must be in [0, 45)°, got {self.slope_deg!r}")
         if self.bumps_amplitude_m < 0:
             raise ValueError(f"bumps_amplitude_m must be ≥ 0 m, got {self.bumps_amplitude_m!r}")
         ratio = self.control_period_s / self.timestep_s
@@ -72,6 +85,19 @@ class MujocoWorldConfig:
             raise ValueError(
                 f"command_latency_steps must be an integer ≥ 0, got {self.command_latency_steps!r}"
             )
+
+    @property
+    def wheel_radii_m(self) -> tuple[float, float]:
+        """The (left, right) tyres' radii: `wheel_radius_m` split by the asymmetry."""
+        half = self.wheel_radius_asymmetry / 2
+        return (self.wheel_radius_m * (1 + half), self.wheel_radius_m * (1 - half))
+
+    @property
+    def gravity(self) -> tuple[float, float, float]:
+        """Gravity (m/s²) in the world frame: straight down, or tilted by the slope."""
+        s, a = math.radians(self.slope_deg), math.radians(self.slope_azimuth_deg)
+        g = 9.81
+        return (g * math.sin(s) * math.cos(a), g * math.sin(s) * math.sin(a), -g * math.cos(s))
 
     @property
     def substeps(self) -> int:

@@ -115,12 +115,12 @@ def mjcf_xml(
             'contype="0" conaffinity="0" mass="0.001"/>'
         )
     wheels, motors = [], []
-    for side, sign in (("left", 1), ("right", -1)):
+    for (side, sign), radius in zip((("left", 1), ("right", -1)), w.wheel_radii_m, strict=True):
         wheels.append(
             f'<body name="{side}_wheel" pos="0 {sign * w.track_width_m / 2:.9g} 0">'
             f'<joint name="{side}_wheel" type="hinge" axis="0 1 0" damping="0.01" '
             f'armature="{w.wheel_armature_kgm2}"/>'
-            f'<geom name="{side}_tyre" type="cylinder" size="{_f([r, w.wheel_half_width_m])}" '
+            f'<geom name="{side}_tyre" type="cylinder" size="{_f([radius, w.wheel_half_width_m])}" '
             f'quat="0.70710678 0.70710678 0 0" mass="{w.wheel_mass_kg}" '
             f'friction="{w.tyre_friction} 0.01 0.001" rgba="0.1 0.1 0.1 1"/></body>'
         )
@@ -148,6 +148,7 @@ def mjcf_xml(
     skid_z = w.skid_radius_m - r
     total_mass = w.chassis_mass_kg + 2 * w.wheel_mass_kg
     parked = 'contype="0" conaffinity="0" pos="0 0 -5"'
+    gravity = f' gravity="{_f(w.gravity)}"' if w.slope_deg else ""  # default: MuJoCo's own
     extras = "".join(
         f'<geom name="clutter{k}" type="{("sphere", "capsule")[k % 2]}" '
         f'size="{("0.04", "0.015 0.12")[k % 2]}" {parked} euler="0 1.5708 {k}"/>'
@@ -157,7 +158,7 @@ def mjcf_xml(
         extras += f'<geom name="leaf" type="ellipsoid" size="0.045 0.03 0.003" {parked}/>'
     return f"""<mujoco model="mower_docking">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{w.timestep_s:.9g}" integrator="{w.integrator}" cone="elliptic" impratio="10"/>
+  <option timestep="{w.timestep_s:.9g}" integrator="{w.integrator}" cone="elliptic" impratio="10"{gravity}/>
   <statistic center="0 0.6 0.3" extent="3"/>
   <visual>
     <global offwidth="{g.image_width * LABEL_SUPERSAMPLE}" offheight="{g.image_height * LABEL_SUPERSAMPLE}"/>

@@ -1,16 +1,18 @@
 """The plant: a MuJoCo mower that takes (v, ω) commands at 5 Hz.
 
-A command becomes the two wheels' speed targets through the track width,
-ω_left = (v − ω·b/2)/r and ω_right = (v + ω·b/2)/r. Each wheel's motor driver runs a PI
-speed loop on its encoder at the physics rate and applies a torque within the motor's limit
-(anti-windup: the integral holds while the torque is saturated); the tyres' friction on the
-ground, the body's mass and inertia and the skid decide what the mower does (acceleration,
-slip and drift come from the physics; there is no hand-set noise). The loop is computed here
-rather than as MuJoCo velocity actuators because an implicit integrator's actuator damping
-ignores the torque limit (the wheels then spin up as if far heavier) and an explicit
-velocity actuator stiff enough to track has no integral action (8 % speed lag in a turn).
-It stands where `mowerlib.reality.SimulatedMower` does in `run_closed_loop(loop, plant,
-sensor)`: `pose`, `trajectory`, `apply(v, ω)`, `stop()`.
+A command becomes the two wheels' speed targets through the track width, ω_left = (v −
+ω·b/2)/r and ω_right = (v + ω·b/2)/r. Each wheel's motor driver runs a PI speed loop on its
+encoder at the physics rate and applies a torque within the motor's limit (anti-windup: the
+integral holds while the torque is saturated; with `MujocoWorldConfig.motor_lag_s` the
+loop's set-point follows the target through a first-order lag; with `wheel_radius_asymmetry`
+the tyres differ from the `r` assumed here); the tyres' friction on the ground, the body's
+mass and inertia and the skid decide what the mower does (acceleration, slip and drift come
+from the physics; there is no hand-set noise). The loop is computed here rather than as
+MuJoCo velocity actuators because an implicit integrator's actuator damping ignores the
+torque limit (the wheels then spin up as if far heavier) and an explicit velocity actuator
+stiff enough to track has no integral action (8 % speed lag in a turn). It stands where
+`mowerlib.reality.SimulatedMower` does in `run_closed_loop(loop, plant, sensor)`: `pose`,
+`trajectory`, `apply(v, ω)`, `stop()`.
 """
 
 from __future__ import annotations
@@ -66,8 +68,12 @@ class MujocoMower:
         names = ("left_wheel", "right_wheel")
         ids = [self.mujoco.mj_name2id(self.model, joint, n) for n in names]
         self.wheel_dofs = np.array([self.model.jnt_dofadr[i] for i in ids])
+        # a motor lag: each wheel's set-point follows its target through a first-order lag
+        lag = w.motor_lag_s
+        self.lag_gain = 1.0 - math.exp(-float(self.model.opt.timestep) / lag) if lag else None
         self.target = np.zeros(2)
         self.integral = np.zeros(2)
+        self.setpoint = np.zeros(2)
         self.place(start_pose, settle)
         self.trajectory = [self.pose]
 
@@ -81,11 +87,13 @@ class MujocoMower:
         ground = max(self.scene.ground_height(px, py) for px, py in self._footprint(x, y, theta))
         q = self.scene.free_qpos
         lift = 0.003 if settle else 0.0
-        self.data.qpos[q : q + 3] = (x, y, ground + self.wheel_radius + lift)
+        tyre = max(self.scene.world.wheel_radii_m)  # the larger tyre, when unequal
+        self.data.qpos[q : q + 3] = (x, y, ground + tyre + lift)
         self.data.qpos[q + 3 : q + 7] = _yaw_quat(theta)
         self.data.ctrl[:] = 0.0
         self.target = np.zeros(2)
         self.integral = np.zeros(2)
+        self.setpoint = np.zeros(2)
         mj.mj_forward(self.model, self.data)
         if settle:
             self._physics(round(self.scene.world.settle_s / self.model.opt.timestep))
@@ -136,8 +144,14 @@ class MujocoMower:
         qvel, ctrl = data.qvel, data.ctrl
         (dof_l, dof_r), (target_l, target_r) = self.wheel_dofs.tolist(), self.target.tolist()
         integral_l, integral_r = self.integral.tolist()
+        lag, (set_l, set_r) = self.lag_gain, self.setpoint.tolist()
         for _ in range(steps):
-            error_l, error_r = target_l - qvel[dof_l], target_r - qvel[dof_r]  # rad/s
+            if lag is None:  # no motor lag: the set-point is the target
+                error_l, error_r = target_l - qvel[dof_l], target_r - qvel[dof_r]  # rad/s
+            else:
+                set_l += (target_l - set_l) * lag
+                set_r += (target_r - set_r) * lag
+                error_l, error_r = set_l - qvel[dof_l], set_r - qvel[dof_r]
             torque_l = kp * error_l + ki * integral_l
             torque_r = kp * error_r + ki * integral_r
             if -limit < torque_l < limit:  # anti-windup: integrate only when unsaturated
@@ -151,6 +165,7 @@ class MujocoMower:
             ctrl[0], ctrl[1] = torque_l, torque_r
             step(model, data)
         self.integral = np.array([integral_l, integral_r], dtype=float)
+        self.setpoint = np.array([set_l, set_r], dtype=float)
         self.mujoco.mj_forward(model, data)
 
     def apply(self, v: float, omega: float) -> tuple[float, float, float]:

@@ -15,6 +15,9 @@ is the level the project's Table I is judged at; a JSON file gives any other lev
 - `camera_lateral_error_m` = ±3 mm and `camera_yaw_error_deg` = ±0.2°: the camera is mounted
   by hand; drawn once per evaluation run, so all trials share it.
 - `image_noise_sigma` = 2 grey levels: sensor noise on top of the renderer's own.
+- `placement_m` = ±1 cm and `placement_deg` = ±1°: the mower is put at each start by hand,
+  so each repeat of a start begins a little elsewhere; drawn per trial (uniform), in every
+  world (`placed_start`).
 - `reading_noise_px` = 0 and `drop_probability` = 0: for the perfect-readings path only,
   Gaussian noise on the four readings (px) and a marker's reading lost in a frame.
 
@@ -39,7 +42,7 @@ from mowerlib.core.ops import SCALAR
 from mowerlib.geometry import GeometryConfig
 
 __all__ = ["RealityConfig", "REALITY_PRESETS", "load_reality", "SimulatedMower", "mounted_camera",
-           "executed_velocity"]  # fmt: skip
+           "placed_start", "executed_velocity"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,8 @@ class RealityConfig:
     image_noise_sigma: float = 2.0
     reading_noise_px: float = 0.0
     drop_probability: float = 0.0
+    placement_m: float = 0.01
+    placement_deg: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.latency_steps, int) or self.latency_steps < 0:
@@ -78,6 +83,8 @@ REALITY_PRESETS = {
         camera_lateral_error_m=0.0,
         camera_yaw_error_deg=0.0,
         image_noise_sigma=0.0,
+        placement_m=0.0,
+        placement_deg=0.0,
     ),  # fmt: skip
     "default": RealityConfig(),
 }
@@ -116,6 +123,20 @@ def mounted_camera(
     return dataclasses.replace(
         nominal, camera_x_m=nominal.camera_x_m + dx, camera_yaw_deg=nominal.camera_yaw_deg + dyaw
     )
+
+
+def placed_start(trial, reality: RealityConfig) -> tuple[float, float, float]:
+    """Where the mower is put for `trial` (its start pose, X m, Y m, θ degrees, and seed):
+    the start off by the hand's placement error, uniform within ±`placement_m` in X and Y
+    and ±`placement_deg` in θ, from the trial's seed (a stream of its own: the trial's
+    other draws are unchanged). Returns (X m, Y m, θ rad); with no placement error, the
+    start itself."""
+    x, y, theta = trial.start_x_m, trial.start_y_m, trial.start_theta_deg
+    if reality.placement_m or reality.placement_deg:
+        dx, dy, dth = np.random.default_rng([trial.seed, 53]).uniform(-1.0, 1.0, 3)
+        x, y = x + dx * reality.placement_m, y + dy * reality.placement_m
+        theta = theta + dth * reality.placement_deg
+    return (float(x), float(y), math.radians(theta))
 
 
 MAX_COAST_PERIODS = 25  # periods a mower with drive dynamics may coast after a stop (5 s)

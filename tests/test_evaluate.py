@@ -133,3 +133,25 @@ def test_run_a_saved_agent_in_the_training_world(tmp_path):
     assert (tmp_path / "eval" / "trials.csv").exists()
     direct = run_protocol(policy.act, "paper90", seed=1)
     assert summary["table1"] == table1(direct)
+
+
+def test_each_trial_is_placed_by_hand_within_a_centimetre_and_a_degree():
+    """The default reality puts each trial's mower within ±1 cm and ±1° of its start, a
+    new draw per trial (so the paper grid's two repeats of a start begin apart); the ideal
+    reality at the start itself; the draw is the trial seed's own stream."""
+    import math
+
+    from mowerlib.evaluate.protocols import paper90_trials
+    from mowerlib.reality import load_reality, placed_start
+
+    trials = paper90_trials(seed=0)
+    default, ideal = load_reality("default"), load_reality("ideal")
+    placed = np.array([placed_start(t, default) for t in trials])
+    nominal = np.array([(t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
+                        for t in trials])  # fmt: skip
+    off = placed - nominal
+    assert np.abs(off[:, :2]).max() <= 0.01 and np.abs(off[:, 2]).max() <= math.radians(1.0)
+    assert np.abs(off[:, :2]).max() > 0.008 and np.abs(off[:, 2]).max() > math.radians(0.8)
+    assert len({tuple(p) for p in placed.round(9)}) == 90, "every trial its own placement"
+    assert all(placed_start(t, ideal) == tuple(nominal[i]) for i, t in enumerate(trials))
+    assert placed_start(trials[3], default) == placed_start(trials[3], default)

@@ -29,7 +29,7 @@ from mowerlib.evaluate.metrics import TrialResult, success_rate, table1
 from mowerlib.evaluate.protocols import protocol_trials
 from mowerlib.evaluate.runners import LoopSetup, installed_camera, loop_sensor
 from mowerlib.evaluate.writers import describe_setup, write_results
-from mowerlib.reality import SimulatedMower
+from mowerlib.reality import SimulatedMower, placed_start
 
 __all__ = ["run_docking_trials", "docking_stats", "summarize_docking"]
 
@@ -66,9 +66,9 @@ def run_docking_trials(policy, protocol: str = "paper90", *, seed: int = 0,
     target_y = float(geometry.target_pose[1])
     out = []
     for t in protocol_trials(protocol, seed, n_trials):
-        start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
         loop = ControlLoop(policy, docking.action_array, geometry, detector, control, training)
-        mower = SimulatedMower(start, setup.reality, docking.dt_s, np.random.default_rng(t.seed))
+        mower = SimulatedMower(placed_start(t, setup.reality), setup.reality, docking.dt_s,
+                               np.random.default_rng(t.seed))
         r = DockingBehaviour(loop, behaviour).dock(mower, loop_sensor(setup, installed, t.seed))
         x, y, th = r.final_pose
         end = "docked" if r.error_code in AT_THE_LINE else "failed"

@@ -10,7 +10,8 @@ works in a fresh process, and `mowerlib.evaluate.run(world="mujoco")` reaches it
 so that the world (physics, rendering) imports nothing of the evaluation.
 
 What the world takes from the reality model: the camera's mounting error (drawn once per
-run, as for the "loop" runner) and the sensor noise on the frames. What it does not: gain
+run, as for the "loop" runner), the sensor noise on the frames and the hand's placement
+error at each start (`placed_start`, per trial). What it does not: gain
 error, velocity and heading-rate noise, the deadband and the latency are the kinematic
 plant's stand-ins for what MuJoCo's physics and `MujocoWorldConfig.command_latency_steps`
 model here. Over MQTT (`transport="mqtt"`) the lockstep mower node hosts the same
@@ -31,7 +32,7 @@ from mowerlib.control.loop import drive_together
 from mowerlib.evaluate.metrics import TrialResult
 from mowerlib.evaluate.pool import run_in_workers, worker_count
 from mowerlib.evaluate.setup import LoopSetup, installed_camera, lockstep_rig
-from mowerlib.reality import load_reality
+from mowerlib.reality import load_reality, placed_start
 from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig, check_control_period
 from mowerlib.world.mujoco.model import build_model
@@ -124,16 +125,16 @@ def run_mujoco(
     try:
         with lockstep_rig(loop_setup) as rig:
             if rig is None and together:  # one renderer, one detector batch per period
-                mowers = [MujocoMower(_start(t), scene) for t in trials]
+                mowers = [MujocoMower(placed_start(t, reality), scene) for t in trials]
                 sensors = [_sensor(camera, m, installed, reality, t)
                            for m, t in zip(mowers, trials, strict=True)]  # fmt: skip
                 outcomes = drive_together([loop() for _ in trials], mowers, sensors,
                                           getattr(detector, "readings_batch", None))  # fmt: skip
             for t in trials if rig is not None or not together else ():
                 if rig is None:
-                    mower = body = MujocoMower(_start(t), scene)
+                    mower = body = MujocoMower(placed_start(t, reality), scene)
                 else:  # the node's MuJoCo mower; the camera renders the body it reports
-                    mower = rig.plant(_start(t), reality, t.seed, world)
+                    mower = rig.plant(placed_start(t, reality), reality, t.seed, world)
                     body = RemoteBody(scene, mower)
                 outcomes.append(
                     run_closed_loop(loop(), mower, _sensor(camera, body, installed, reality, t))
@@ -155,10 +156,6 @@ def run_mujoco_serial(*args, **kwargs) -> list[TrialResult]:
     return run_mujoco(*args, **kwargs, together=False)
 
 
-def _start(t) -> tuple[float, float, float]:
-    return (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-
-
 def _sensor(camera, body, installed, reality, trial):
     """The frames of `body` (the detector in the loop), or the installed camera's perfect
     readings of the plant's pose."""
@@ -175,5 +172,5 @@ def describe_mujoco(setup: MujocoSetup) -> dict:
         "world": "mujoco",
         "physics": dataclasses.asdict(setup.world),
         "scene": dataclasses.asdict(setup.scene),
-        "from_reality": ["camera mounting error", "image_noise_sigma"],
+        "from_reality": ["camera mounting error", "image_noise_sigma", "placement"],
     }

@@ -44,7 +44,7 @@ from mowerlib.evaluate.setup import (
     loop_sensor,
     trial_dynamics,
 )
-from mowerlib.reality import SimulatedMower
+from mowerlib.reality import SimulatedMower, placed_start
 
 __all__ = ["LoopSetup", "TRANSPORTS", "RUNNERS", "PolicyFn", "run_protocol", "loop_sensor",
            "installed_camera", "lockstep_rig"]  # fmt: skip
@@ -151,8 +151,8 @@ def _run_loop(
         return ControlLoop(policy, docking.action_array, geometry, detector, control, training)
 
     def mower(t: Trial) -> SimulatedMower:
-        start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-        return SimulatedMower(start, reality, docking.dt_s, np.random.default_rng(t.seed),
+        return SimulatedMower(placed_start(t, reality), reality, docking.dt_s,
+                              np.random.default_rng(t.seed),
                               dynamics=trial_dynamics(setup, t.seed))  # fmt: skip
 
     outcomes = []
@@ -165,8 +165,7 @@ def _run_loop(
         for t in trials if rig is not None or not together else ():
             sensor = loop_sensor(setup, installed, t.seed)
             if rig is not None:
-                start = (t.start_x_m, t.start_y_m, math.radians(t.start_theta_deg))
-                outcomes.append(rig.run(loop(), start, reality, t.seed, sensor))
+                outcomes.append(rig.run(loop(), placed_start(t, reality), reality, t.seed, sensor))
             else:
                 outcomes.append(run_closed_loop(loop(), mower(t), sensor))
     results = []

@@ -35,6 +35,7 @@ REALITY_WIRE_LIMITS = {
     "latency_steps": 25, "gain_error": 0.5, "velocity_noise": 1.0, "heading_rate_noise": 1.0,
     "deadband_m_s": 0.5, "camera_lateral_error_m": 0.5, "camera_yaw_error_deg": 30.0,
     "image_noise_sigma": 100.0, "reading_noise_px": 100.0, "drop_probability": 1.0,
+    "placement_m": 0.5, "placement_deg": 45.0,  # the node is sent the placed pose itself
 }  # fmt: skip
 
 REASONS = {

@@ -1,9 +1,11 @@
 """The docking behaviour on 100 random starts from the wide box, the field detector in the
 loop, the default reality model: the charging rate with retries and on the first approach
 (without retries), the retries, the time to charge; then undocking from each charged
-docking back to the staging pose.
+docking back to the staging pose. `--light dusk` lights the frames at dusk and low sun.
 
     python benchmarks/docking_behaviour.py --json results/benchmarks/docking_behaviour.json
+    python benchmarks/docking_behaviour.py --light dusk \
+        --json results/benchmarks/docking_behaviour_dusk.json
 """
 
 from __future__ import annotations
@@ -32,13 +34,15 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=21, help="random starts (not paper90)")
     parser.add_argument("--agent", default="results/agent.pt")
     parser.add_argument("--detector", default="results/detector-field.pt")
+    parser.add_argument("--light", default="daytime", help="the field frames' sun elevations: "
+                        "daytime (Table I's), dusk, whole-day (mowerlib.sim.daylight)")  # fmt: skip
     parser.add_argument("--json", default="results/benchmarks/docking_behaviour.json")
     args = parser.parse_args()
     policy = Policy.load(args.agent)
     docking = policy.docking_config
     reality = REALITY_PRESETS["default"]
     detector = MarkerDetector.load(args.detector)
-    setup = LoopSetup(detector=detector, reality=reality,
+    setup = LoopSetup(detector=detector, reality=reality, light=args.light,
                       control=ControlConfig(assumed_latency_steps=reality.latency_steps))
     t0 = time.perf_counter()
     trials = run_docking_trials(policy, "random-wide", seed=args.seed, docking=docking,
@@ -63,6 +67,7 @@ def main() -> int:
     distances = [u["distance_m"] for u in undock]
     record = {
         "what": "docking behaviour, field detector in the loop, default reality, random-wide",
+        "light": args.light,
         "command": "python benchmarks/docking_behaviour.py " + " ".join(sys.argv[1:]),
         "n": args.n, "seed": args.seed, "behaviour": to_jsonable(config.__dict__),
         **stats, "wall_clock_s": round(wall, 1),

@@ -1,5 +1,5 @@
 # MuJoCo physics the agents never saw (issue 26's suite): each of the five seeds' agents, as
-# the MuJoCo five-seed sweep trained them (agents_from: its finished agent stages, not
+# the MuJoCo five-seed sweep trained them (from_sweep: its finished agent stages, not
 # trained again), on the 90 paper trials in MuJoCo through the vision loop with the
 # committed MuJoCo detector and the default reality, once per variation of
 # mowerlib.world.mujoco.variations (the values are stated there). The aggregate is Table I
@@ -12,7 +12,7 @@ grid:
   seed: [0, 1, 2, 3, 4]
   variation: [low_friction, heavy, slope, bumps, wheel_asymmetry, motor_lag]
 params:
-  mujoco: {agents_from: results/mujoco/multiseed, protocol: paper90, reality: default}
+  mujoco: {from_sweep: results/mujoco/multiseed, protocol: paper90, reality: default}
 resources: {mujoco: 1}
 max_retries: 2
 aggregate: table1

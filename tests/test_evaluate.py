@@ -155,3 +155,26 @@ def test_each_trial_is_placed_by_hand_within_a_centimetre_and_a_degree():
     assert len({tuple(p) for p in placed.round(9)}) == 90, "every trial its own placement"
     assert all(placed_start(t, ideal) == tuple(nominal[i]) for i, t in enumerate(trials))
     assert placed_start(trials[3], default) == placed_start(trials[3], default)
+
+
+def test_the_kinematic_worlds_frames_can_be_lit_at_dusk():
+    """`light` reaches the rendered camera: a dusk frame of the same scene is darker; a
+    light the renderer does not know, or one given to MuJoCo, is refused."""
+    from mowerlib.evaluate.setup import installed_camera, loop_sensor
+    from mowerlib.evaluate.worlds import make_world
+    from mowerlib.geometry import GeometryConfig
+    from mowerlib.results import PROJECT_ROOT
+
+    means = {}
+    for light in ("daytime", "dusk"):
+        weights = str(PROJECT_ROOT / "results" / "detector-field.pt")
+        setup = make_world("kinematic", detector=weights, reality="default", light=light).setup
+        installed, _, _ = installed_camera(setup, GeometryConfig(), 0)
+        frames = [loop_sensor(setup, installed, seed).capture((0.0, 0.3, 0.0))
+                  for seed in range(8)]  # fmt: skip
+        means[light] = float(np.mean([f.mean() for f in frames]))
+    assert means["dusk"] < 0.8 * means["daytime"], means
+    with pytest.raises(ValueError, match="light must be one of"):
+        make_world("kinematic", light="midnight")
+    with pytest.raises(ValueError, match="world 'mujoco' takes no light"):
+        make_world("mujoco", light="dusk")

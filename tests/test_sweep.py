@@ -245,8 +245,8 @@ def test_the_mujoco_stage_runs_the_held_out_world_and_is_the_table(tmp_path):
     assert summary["table1"]["max_abs"]["x_cm"]["values"] == per_seed
 
 
-def test_agents_from_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_group(tmp_path):
-    """`agents_from` takes each seed's agent from another sweep's finished agent stage
+def test_from_sweep_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_group(tmp_path):
+    """`from_sweep` takes each seed's agent from another sweep's finished agent stage
     (not trained again); a grid over seed × variation gives one Table I per variation,
     each over its seeds; a seed with no agent there is refused, naming the folder."""
     import shutil
@@ -260,7 +260,7 @@ def test_agents_from_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_
             {"stage": "agent", "status": "finished", "figures": {"agent": "agent.pt"}}))
     spec = {"name": "var", "stages": ["mujoco"],
             "grid": {"seed": [0, 1], "variation": ["heavy", "wheel_asymmetry"]},
-            "params": {"mujoco": {"agents_from": str(trained), "protocol": "random", "n": 1,
+            "params": {"mujoco": {"from_sweep": str(trained), "protocol": "random", "n": 1,
                                   "reality": "default", "detector": "none"}},
             "max_retries": 0, "aggregate": "table1"}  # fmt: skip
     (tmp_path / "spec.json").write_text(json.dumps(spec))
@@ -280,3 +280,43 @@ def test_agents_from_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_
                        progress=False)  # fmt: skip
     assert broken["finished"] == 0
     assert "no finished agent stage for seed 2" in json.dumps(broken["per_task"])
+
+
+def test_from_sweep_supplies_the_detector_and_a_point_runs_the_papers_plain_loop(tmp_path):
+    """The evaluate stage takes the seed's detector from `from_sweep` too; `loop: plain` runs
+    the paper's loop (`ControlConfig.plain`), the default loop otherwise; a bad loop is
+    refused naming it."""
+    import shutil
+
+    trained = tmp_path / "trained"
+    for stage, src, name in (("agent", AGENT, "agent.pt"),
+                             ("detector", PROJECT_ROOT / "results" / "detector-field.pt",
+                              "detector.pt")):  # fmt: skip
+        folder = trained / "points" / point_id({"seed": 0}) / stage
+        folder.mkdir(parents=True)
+        shutil.copyfile(src, folder / name)
+        (folder / "record.json").write_text(json.dumps(
+            {"stage": stage, "status": "finished", "figures": {stage: name}}))
+    spec = {"name": "loops", "stages": ["evaluate"],
+            "grid": {"seed": [0], "cases": [{"controller": "p-controller"}, {"loop": "plain"},
+                                            {"loop": "closed"}]},
+            "params": {"evaluate": {"from_sweep": str(trained), "protocol": "random", "n": 2,
+                                    "reality": "default"}},
+            "max_retries": 0, "aggregate": "table1"}  # fmt: skip
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    summary = run_sweep(load_spec(tmp_path / "spec.json"), tmp_path / "out", sequential=True,
+                        progress=False)  # fmt: skip
+    by_case = {json.dumps({k: v for k, v in t["point"].items() if k != "seed"}): t
+               for t in summary["per_task"]}  # fmt: skip
+    bad = by_case['{"loop": "closed"}']
+    assert bad["status"] == "failed" and "loop must be 'default' or 'plain'" in bad["error"]
+    records = {case: json.loads((Path(t["dir"]) / "summary.json").read_text())
+               for case, t in by_case.items() if t["status"] == "finished"}  # fmt: skip
+    assert len(records) == 2
+    for record in records.values():
+        assert record["setup"]["detector"].endswith("detector/detector.pt")
+    plain = records['{"loop": "plain"}']["setup"]["control"]
+    default = records['{"controller": "p-controller"}']["setup"]["control"]
+    assert (plain["stop_rule"], plain["compensate_latency"]) == ("paper", False)
+    assert (default["stop_rule"], default["compensate_latency"]) == ("predictive", True)
+    assert sorted(summary["groups"]) == ["controller=p-controller", "loop=plain"]

@@ -48,12 +48,19 @@ class LoopSetup:
     # the kinematic plant's drive dynamics (`mowerlib.core.dynamics`): a `DynamicsConfig`
     # (floats), or `DynamicsRanges` drawn per trial (`trial_dynamics`); None: none
     dynamics: DynamicsConfig | DynamicsRanges | None = None
+    # the sun elevations of the field-style frames (`mowerlib.sim.daylight.LIGHTS`):
+    # "daytime" (Table I's conditions), "dusk" or "whole-day"
+    light: str = "daytime"
 
     def __post_init__(self) -> None:
         if self.transport not in TRANSPORTS:
             raise ValueError(f"transport must be one of {TRANSPORTS}, got {self.transport!r}")
         if self.style not in ("sim", "field"):
             raise ValueError(f"style must be 'sim' or 'field', got {self.style!r}")
+        from mowerlib.sim.daylight import LIGHTS
+
+        if self.light not in LIGHTS:
+            raise ValueError(f"light must be one of {sorted(LIGHTS)}, got {self.light!r}")
         d = self.dynamics
         if not (d is None or isinstance(d, DynamicsRanges) or (isinstance(d, DynamicsConfig)
                 and all(np.ndim(v) == 0 for v in vars(d).values()))):  # fmt: skip
@@ -81,7 +88,8 @@ def loop_sensor(setup: LoopSetup, installed: GeometryConfig, seed: int):
 
     if setup.detector is not None:
         return RenderedCamera(setup.style, installed, seed=seed,
-                              image_noise_sigma=setup.reality.image_noise_sigma)  # fmt: skip
+                              image_noise_sigma=setup.reality.image_noise_sigma,
+                              light=setup.light)  # fmt: skip
     return TruthReader(installed, setup.reality, seed=seed)
 
 

@@ -54,10 +54,10 @@ class World:
 
 def _training(detector=None, style=None, reality="ideal", control=None, install=None,
               camera=None, bumps_m=0.0, workers=None, dynamics=None,
-              variation=None) -> World:  # fmt: skip
+              variation=None, light=None) -> World:  # fmt: skip
     given = {"detector": detector, "style": style, "install": install, "camera": camera,
              "control": control, "bumps_m": bumps_m or None, "workers": workers,
-             "dynamics": dynamics, "variation": variation,
+             "dynamics": dynamics, "variation": variation, "light": light,
              "reality": None if str(reality) == "ideal" else reality}  # fmt: skip
     _refuse_options("training", given)
     why = ("the training env (perfect readings, no reality model) has no transport: use the "
@@ -69,11 +69,12 @@ def _training(detector=None, style=None, reality="ideal", control=None, install=
 
 def _kinematic(detector=None, style=None, reality="ideal", control=None, install=None,
                camera=None, bumps_m=0.0, workers=None, dynamics=None,
-               variation=None) -> World:  # fmt: skip
+               variation=None, light=None) -> World:  # fmt: skip
     _refuse_options("kinematic", {"bumps_m": bumps_m or None, "variation": variation})
     reality = load_reality(reality)
     setup = LoopSetup(detector=detector, style=style or "field", reality=reality,
                       install=install, camera=camera, workers=workers, dynamics=dynamics,
+                      light=light or "daytime",
                       **({"control": control} if control is not None else {}))  # fmt: skip
     why = ("over the lockstep node a trial does not go on after its first stop as in process "
            "(an undock after a dock ended 5 mm from the in-process one), so the behaviour's "
@@ -90,12 +91,13 @@ def _kinematic(detector=None, style=None, reality="ideal", control=None, install
 
 def _mujoco(detector=None, style=None, reality="default", control=None, install=None,
             camera=None, bumps_m: float = 0.0, workers=None, dynamics=None,
-            variation=None) -> World:  # fmt: skip
+            variation=None, light=None) -> World:  # fmt: skip
     """The MuJoCo world: its setup (`mowerlib.evaluate.mujoco.mujoco_setup`; `variation` a
     named physics variation), the loop configured for the world's command latency."""
     from mowerlib.evaluate.mujoco import mujoco_setup
 
-    _refuse_options("mujoco", {"dynamics": dynamics})  # its physics is its dynamics
+    # its physics is its dynamics; its scene's sun is `SceneConfig`'s
+    _refuse_options("mujoco", {"dynamics": dynamics, "light": light})
     if style is not None:
         raise ValueError(f"world 'mujoco' takes no style (given: style={style!r}): MuJoCo "
                          "renders its own scene")  # fmt: skip
@@ -129,7 +131,8 @@ def make_world(name: str, **options) -> World:
     (`GeometryConfig`s: the camera as installed, what the software knows of it), bumps_m
     (MuJoCo's ground), variation (MuJoCo's physics: `mowerlib.world.mujoco.variations`),
     workers (processes for in-process trials, `mowerlib.evaluate.pool`;
-    None: one per CPU), dynamics (the kinematic plant's drive dynamics, `LoopSetup`); an
+    None: one per CPU), dynamics (the kinematic plant's drive dynamics, `LoopSetup`), light
+    (the kinematic world's field frames: daytime, dusk, whole-day); an
     option a world does not take is refused, naming it."""
     if name not in WORLDS:
         raise ValueError(f"unknown world {name!r}; known worlds: {sorted(WORLDS)}")

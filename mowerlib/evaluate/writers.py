@@ -78,6 +78,8 @@ def describe_setup(setup: LoopSetup) -> dict:
         **({"camera_file": _camera_fields(setup.camera)} if setup.camera is not None else {}),
         **({"dynamics": describe_dynamics(setup.dynamics)} if setup.dynamics is not None
            and not getattr(setup.dynamics, "is_ideal", False) else {}),
+        **({"light": setup.light} if detector is not None and setup.style == "field"
+           and setup.light != "daytime" else {}),  # the default's records stay as they were
     }  # fmt: skip
 
 

@@ -23,17 +23,17 @@ def aggregate_table1(stages: tuple[str, ...], tasks: list[SweepTask]) -> dict:
     a Wilson interval; how many runs are at or below the paper in every cell. The same for
     the `perfect` stage (perfect readings in the training env) under `perfect`, and the
     detector stage's figures per seed under `detector`, when the spec has them. A spec
-    without an `evaluate` stage takes its `mujoco` stage (the MuJoCo world) as the table.
-    A grid with keys besides the seed (a variation, a controller) gives one such table per
-    group of points that differ only in their seed, under `groups` ("key=value,…")."""
+    without an `evaluate` stage takes its `mujoco` stage (the MuJoCo world) as the table;
+    one with both gives each world's under `worlds` ("kinematic", "mujoco"). A grid with
+    keys besides the seed (a variation, a controller) gives one table per group of points
+    that differ only in their seed, under `groups` ("key=value,…")."""
+    if "evaluate" in stages and "mujoco" in stages:
+        return {"worlds": {"kinematic": _table1_grouped(_evaluations(tasks, "evaluate")),
+                           "mujoco": _table1_grouped(_evaluations(tasks, "mujoco"))}}
     runs = _evaluations(tasks, "evaluate" if "evaluate" in stages else "mujoco")
-    groups: dict[str, list] = {}
-    for point, fig in runs:
-        label = ",".join(f"{k}={point[k]}" for k in sorted(point) if k not in _SEED_KEYS)
-        groups.setdefault(label, []).append((point, fig))
-    if len(groups) > 1:
-        return {"groups": {label: _table1_over(group) for label, group in sorted(groups.items())}}
-    out = _table1_over(runs)
+    out = _table1_grouped(runs)
+    if "groups" in out:
+        return out
     if "perfect" in stages:
         out["perfect"] = _table1_over(_evaluations(tasks, "perfect"))
     if "detector" in stages:
@@ -41,6 +41,18 @@ def aggregate_table1(stages: tuple[str, ...], tasks: list[SweepTask]) -> dict:
         out["detector"] = {"map50": [fig["map50"] for _, fig in runs],
                            "seeds": [p.get("seed") for p, _ in runs]}  # fmt: skip
     return out
+
+
+def _table1_grouped(runs: list[tuple[dict, dict]]) -> dict:
+    """One table over `runs`, or {"groups": {label: table}} when their points differ in
+    more than the seed."""
+    groups: dict[str, list] = {}
+    for point, fig in runs:
+        label = ",".join(f"{k}={point[k]}" for k in sorted(point) if k not in _SEED_KEYS)
+        groups.setdefault(label, []).append((point, fig))
+    if len(groups) > 1:
+        return {"groups": {label: _table1_over(group) for label, group in sorted(groups.items())}}
+    return _table1_over(runs)
 
 
 def _table1_over(runs: list[tuple[dict, dict]]) -> dict:

@@ -14,7 +14,7 @@ from mowerlib.sweep.aggregate import AGGREGATES
 
 __all__ = ["SweepSpec", "load_spec", "stage_params", "point_id", "PATH_PARAMS"]
 
-PATH_PARAMS = ("agent", "detector", "agents_from")  # stage arguments that name a path
+PATH_PARAMS = ("agent", "detector", "from_sweep")  # stage arguments that name a path
 
 
 @dataclass(frozen=True)

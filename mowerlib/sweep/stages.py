@@ -98,32 +98,47 @@ def _reality_file(point, params, out: Path) -> str:
     return str(path)
 
 
-def _upstream_file(inputs: Mapping, stage: str) -> str | None:
-    """The file an upstream stage made (its record's figures name it), as a path."""
+def _upstream_file(inputs: Mapping, stage: str, params: Mapping | None = None,
+                   point: Mapping | None = None) -> str | None:
+    """The file an upstream stage made (its record's figures name it), as a path; without
+    that stage upstream, the finished `stage` of the point with the same seed in the sweep
+    folder `params.from_sweep` (the same agents and detectors, not made again)."""
     record = inputs.get(stage)
+    if record is None and params is not None and params.get("from_sweep"):
+        seed_point = {"seed": _seed(point or {}, params)}
+        folder = Path(params["from_sweep"]) / "points" / point_id(seed_point) / stage
+        record = finished_record(folder)
+        if record is None:
+            raise ValueError(f"from_sweep {params['from_sweep']} has no finished {stage} "
+                             f"stage for seed {seed_point['seed']} ({folder}); run that "
+                             "sweep first")  # fmt: skip
     if record is None:
         return None
     return str(Path(record["dir"]) / record["figures"][stage])
 
 
 def _agent_file(inputs: Mapping, params: Mapping, stage: str, point: Mapping) -> str:
-    """The point's agent: an agent stage upstream, `params.agent`, or the finished agent
-    stage of the point with the same seed in the sweep folder `params.agents_from` (the
-    same agents, not trained again)."""
+    """The point's agent: an agent stage upstream, `params.agent`, or `params.from_sweep`'s."""
     agent = _upstream_file(inputs, "agent") or params.get("agent")
-    if agent is None and params.get("agents_from"):
-        seed_point = {"seed": _seed(point, params)}
-        folder = Path(params["agents_from"]) / "points" / point_id(seed_point) / "agent"
-        record = finished_record(folder)
-        if record is None:
-            raise ValueError(f"{stage}: agents_from {params['agents_from']} has no finished "
-                             f"agent stage for seed {seed_point['seed']} ({folder}); run "
-                             "that sweep first")  # fmt: skip
-        agent = str(folder / record["figures"]["agent"])
+    if agent is None and params.get("from_sweep"):
+        agent = _upstream_file(inputs, "agent", params, point)
     if agent is None:
         raise ValueError(f"{stage} needs an agent: an agent stage upstream, params.agent, "
-                         "or params.agents_from")  # fmt: skip
+                         "or params.from_sweep")  # fmt: skip
     return agent
+
+
+def _loop_control(point, params, world: str):
+    """The loop `loop` names: None (the default loop, set for the agent and the world's
+    latency by `mowerlib.evaluate.run`), or "plain": the paper's (`ControlConfig.plain`)."""
+    loop = point.get("loop", params.get("loop", "default"))
+    if loop == "default":
+        return None
+    if loop == "plain":
+        from mowerlib.control import ControlConfig
+
+        return ControlConfig.plain()
+    raise ValueError(f"loop must be 'default' or 'plain', got {loop!r} ({world} stage)")
 
 
 def _evaluate(point, params, out: Path, world: str, controller: str, **options) -> dict:
@@ -139,10 +154,12 @@ def _evaluate(point, params, out: Path, world: str, controller: str, **options) 
 
 
 def stage_evaluate(point, params, inputs, out: Path) -> dict:
-    """The closed loop (the kinematic world) with this point's agent (upstream, or
-    `params.agent`) or controller, detector (upstream, `params.detector`, or none) and
-    reality; returns its summary."""
+    """The closed loop (the kinematic world) with this point's agent (upstream,
+    `params.agent` or `params.from_sweep`'s) or controller, detector (the same, or none),
+    reality and `loop` (default, or the paper's plain one); returns its summary."""
     detector = _upstream_file(inputs, "detector") or params.get("detector")
+    if detector is None and params.get("from_sweep"):
+        detector = _upstream_file(inputs, "detector", params, point)
     controller = point.get("controller", params.get("controller", "ddqn"))
     agent = (_agent_file(inputs, params, "evaluate", point) if controller == "ddqn"
              else controller)  # fmt: skip
@@ -150,7 +167,7 @@ def stage_evaluate(point, params, inputs, out: Path) -> dict:
     return _evaluate(point, params, out, "kinematic", agent,
                      seed=int(point.get("run_seed", _seed(point, params))),
                      reality=_reality_file(point, params, out), detector=detector or None,
-                     style=style)  # fmt: skip
+                     style=style, control=_loop_control(point, params, "evaluate"))  # fmt: skip
 
 
 def stage_perfect(point, params, inputs, out: Path) -> dict:
@@ -164,8 +181,9 @@ def stage_mujoco(point, params, inputs, out: Path) -> dict:
     """The MuJoCo world (the held-out one) with this point's agent (upstream, or
     `params.agent`) or controller, the MuJoCo detector (`params.detector`, default the
     committed `results/detector-mujoco.pt`; "none": perfect readings), the reality, the
-    ground's `bumps_m` and the physics `variation` (`mowerlib.world.mujoco.variations`); the
-    trials seeded by the point's seed; returns its summary."""
+    ground's `bumps_m`, the physics `variation` (`mowerlib.world.mujoco.variations`) and the
+    `loop` (as the evaluate stage's); the trials seeded by the point's seed; returns its
+    summary."""
     from mowerlib.results import PROJECT_ROOT
 
     controller = point.get("controller", params.get("controller", "ddqn"))
@@ -176,7 +194,8 @@ def stage_mujoco(point, params, inputs, out: Path) -> dict:
                      reality=_reality_file(point, params, out),
                      detector=None if detector == "none" else detector,
                      bumps_m=float(point.get("bumps_m", params.get("bumps_m", 0.0))),
-                     variation=point.get("variation", params.get("variation")))  # fmt: skip
+                     variation=point.get("variation", params.get("variation")),
+                     control=_loop_control(point, params, "mujoco"))  # fmt: skip
 
 
 STAGES: dict[str, Callable] = {

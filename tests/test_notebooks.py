@@ -6,7 +6,6 @@ import json
 import re
 from pathlib import Path
 
-import nbformat
 import numpy as np
 import pytest
 from IPython.core.inputtransformer2 import TransformerManager
@@ -14,6 +13,14 @@ from IPython.core.inputtransformer2 import TransformerManager
 from mowerlib.evaluate import run
 from mowerlib.notebooks import NOTEBOOK_DIR, NOTEBOOKS, run_notebook
 from mowerlib.report import table1_markdown
+
+
+def _read_notebook(path, as_version=4):
+    """nbformat.read, imported here: nbformat pulls in jsonschema's format checkers, several
+    seconds of the suite's collection."""
+    import nbformat
+
+    return nbformat.read(path, as_version=as_version)
 
 
 def approx_table(table: dict) -> dict:
@@ -31,7 +38,7 @@ def test_every_notebook_is_registered_for_reproduction():
 
 @pytest.mark.parametrize("path", NOTEBOOK_FILES, ids=lambda p: p.name)
 def test_notebook_is_committed_clean_and_follows_the_skeleton(path):
-    nb = nbformat.read(path, as_version=4)
+    nb = _read_notebook(path, as_version=4)
     code_cells = [c for c in nb.cells if c.cell_type == "code"]
     assert nb.cells[0].cell_type == "markdown" and nb.cells[0].source.startswith("# ")
     for cell in nb.cells:  # a literal backslash-n renders as text in JupyterLab
@@ -69,7 +76,7 @@ def reading_problems(path: Path) -> list[str]:
     from nbconvert import HTMLExporter
     from nbconvert.filters.markdown import markdown2html
 
-    nb = nbformat.read(path, as_version=4)
+    nb = _read_notebook(path, as_version=4)
     html, _ = HTMLExporter().from_notebook_node(nb)
     problems = []
     for i, cell in enumerate(nb.cells):
@@ -97,13 +104,13 @@ def test_committed_executed_notebook_reads_well(stem):
     path = RESULTS_NOTEBOOKS / f"{stem}.ipynb"
     assert path.exists(), f"{path} is the reader's record: `make reproduce` writes it"
     assert path.stat().st_size < 4_000_000, f"{path}: {path.stat().st_size:,} bytes"
-    nb = nbformat.read(path, as_version=4)
+    nb = _read_notebook(path, as_version=4)
     assert all(c.execution_count for c in nb.cells if c.cell_type == "code"), "not executed"
     assert reading_problems(path) == []
 
 
 def parameter_names(spec) -> list[str]:
-    nb = nbformat.read(NOTEBOOK_DIR / spec.name, as_version=4)
+    nb = _read_notebook(NOTEBOOK_DIR / spec.name, as_version=4)
     cell = next(c for c in nb.cells if "parameters" in c.metadata.get("tags", []))
     return [t.id for n in ast.parse(cell.source).body if isinstance(n, ast.Assign)
             for t in n.targets]  # fmt: skip

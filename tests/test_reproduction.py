@@ -6,7 +6,6 @@ import copy
 import math
 
 import pytest
-from scipy import stats
 
 from mowerlib.cli import main
 from mowerlib.reproduction import CHECKS, band, check_reproduction, format_checks
@@ -47,6 +46,8 @@ RECORDS = {
 def test_band_is_the_99_percent_prediction_interval_for_one_more_seed():
     values = [1.0, 1.2, 0.9, 1.1, 1.05]
     low, high = band(values, resolution=0.001)
+    from scipy import stats  # here: scipy.stats costs seconds of the suite's collection
+
     n, mean, sd = 5, sum(values) / 5, stats.tstd(values)
     half = stats.t.ppf(0.995, n - 1) * sd * math.sqrt(1 + 1 / n)
     assert (low, high) == pytest.approx((mean - half, mean + half))

@@ -64,8 +64,9 @@ class CurriculumConfig:
     """train with drive dynamics drawn per mower and episode from these ranges
     (`mowerlib.core.dynamics`; preset `mujoco-ranges`: the MuJoCo mower's step responses,
     never its docking trials, widened ×2); the validation draws from them too, so the
-    snapshot kept is the best on the plants it trains for. None: the ideal unicycle. Study
-    and rule: benchmarks/tuning/train_dynamics.py"""
+    snapshot kept is the best on the plants it trains for. None: the ideal unicycle. Off:
+    on plants from the ranges 94 % docked, MAE θ 2.78° against 100 %, 0.75°, five agent
+    seeds, results/tuning/train_dynamics.json"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import itertools
 import json
 from collections.abc import Mapping
@@ -11,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from mowerlib.sweep.aggregate import AGGREGATES
+from mowerlib.sweep.task import point_id
 
 __all__ = ["SweepSpec", "load_spec", "stage_params", "point_id", "PATH_PARAMS"]
 
@@ -103,10 +103,3 @@ def stage_params(spec: SweepSpec, point: Mapping[str, Any], stage: str) -> dict:
     prefix = f"{stage}."
     return {**spec.params.get(stage, {}),
             **{k[len(prefix):]: v for k, v in point.items() if k.startswith(prefix)}}
-
-
-def point_id(point: Mapping[str, Any]) -> str:
-    """A readable, stable folder name for a grid point (`seed=3`, or `factor=slip,level=0.1`)."""
-    text = ",".join(f"{k}={point[k]}" for k in sorted(point))
-    safe = "".join(c if c.isalnum() or c in "=,.-_" else "_" for c in text)[:80]
-    return f"{safe}-{hashlib.sha1(text.encode()).hexdigest()[:6]}"

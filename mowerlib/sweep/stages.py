@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from mowerlib.results import repo_relative, to_jsonable, write_json_atomic
-from mowerlib.sweep.spec import point_id
+from mowerlib.sweep.task import point_id
 
 __all__ = ["STAGES", "run_task", "finished_record"]
 

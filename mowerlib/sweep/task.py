@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-__all__ = ["SweepTask"]
+__all__ = ["SweepTask", "point_id"]
 
 
 @dataclass
@@ -19,3 +22,10 @@ class SweepTask:
     record: dict | None = None  # finished or skipped
     error: str = ""
     status: str = "pending"  # finished | skipped | failed | not_run
+
+
+def point_id(point: Mapping[str, Any]) -> str:
+    """A readable, stable folder name for a grid point (`seed=3`, or `factor=slip,level=0.1`)."""
+    text = ",".join(f"{k}={point[k]}" for k in sorted(point))
+    safe = "".join(c if c.isalnum() or c in "=,.-_" else "_" for c in text)[:80]
+    return f"{safe}-{hashlib.sha1(text.encode()).hexdigest()[:6]}"

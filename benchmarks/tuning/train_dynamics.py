@@ -202,7 +202,7 @@ def main() -> int:
     record = {"command": "python benchmarks/tuning/train_dynamics.py " + " ".join(sys.argv[1:]),
               "rule": __doc__[__doc__.index("The rule"):__doc__.index("    nice")].strip(),
               "dynamics_spec": args.dynamics, "dynamics": describe_dynamics(ranges),
-              "protocol": "random", "validation_seeds": args.validation_seeds, "n": n,
+              "protocol": "random", "seeds": args.validation_seeds, "n": n,
               "readings": "perfect", "reality": "default", "loop": "default (auto)",
               "training": {"phase_env_steps": args.phase_env_steps, "num_envs": args.num_envs,
                            "learning_starts": args.learning_starts},

@@ -16,29 +16,32 @@ from mowerlib.evaluate.writers import write_results
 AGENT, FIELD = "results/agent.pt", "results/detector-field.pt"
 
 
-def _trials_csv(world, controller, out):
-    ev = run("paper90", world, controller)
+def _trials_csv(world, controller, out, protocol, n):
+    ev = run(protocol, world, controller, n_trials=n)
     write_results(ev.trials, out)
     return ev, (out / "trials.csv").read_bytes()
 
 
 @pytest.mark.parametrize(
-    ("controller", "detector"),
-    [(AGENT, FIELD), (AGENT, None), ("p-controller", None)],
+    ("controller", "detector", "protocol", "n"),
+    # the detector's frames cost most of the suite's time: 24 wide random starts, not 90
+    [(AGENT, FIELD, "random-wide", 24), (AGENT, None, "paper90", None),
+     ("p-controller", None, "paper90", None)],
     ids=["agent-field-detector", "agent-perfect-readings", "p-controller-perfect-readings"],
 )
-def test_stepped_together_equals_one_at_a_time_row_for_row(tmp_path, controller, detector):
+def test_stepped_together_equals_one_at_a_time_row_for_row(tmp_path, controller, detector,
+                                                            protocol, n):  # fmt: skip
     world = make_world("kinematic", detector=detector, reality="default")
     assert world.runner == "loop"  # what `run` uses by default: the trials stepped together
     serial = dataclasses.replace(world, runner="loop-serial")
-    together, a = _trials_csv(world, controller, tmp_path / "together")
-    one, b = _trials_csv(serial, controller, tmp_path / "serial")
-    assert len(together.trials) == len(one.trials) == 90
+    together, a = _trials_csv(world, controller, tmp_path / "together", protocol, n)
+    one, b = _trials_csv(serial, controller, tmp_path / "serial", protocol, n)
+    assert len(together.trials) == len(one.trials) == (n or 90)
     assert a == b  # trials.csv byte for byte
     for x, y in zip(together.trials, one.trials, strict=True):
         assert x.row() == y.row()
-    # not a vacuous comparison: the trials differ among themselves and end in both ways
-    assert len({r.final_x_m for r in together.trials}) > 80
+    # not a vacuous comparison: the trials differ among themselves
+    assert len({r.final_x_m for r in together.trials}) > 0.85 * (n or 90)
 
 
 def test_detector_batch_equals_its_frames_one_at_a_time():

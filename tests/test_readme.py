@@ -126,7 +126,30 @@ def _claims():
 
     ev, mu = PROJECT_ROOT / "docs" / "evaluation.md", PROJECT_ROOT / "docs" / "mujoco.md"
     rd = README_PATH
-    return [
+    tr = json.loads((PROJECT_ROOT / "results" / "transfer" / "summary.json").read_text())
+
+    def group(world, label):
+        return tr["worlds"][world]["groups"][label]
+
+    dq_k, dq_m = (group(w, "controller=ddqn,loop=default") for w in ("kinematic", "mujoco"))
+    p_k, p_m = (group(w, "controller=p-controller,loop=default") for w in ("kinematic", "mujoco"))
+
+    def lower(a, b, row):  # a's five-seed mean below b's in the θ cell of `row`
+        return a["table1"][row]["theta_deg"]["mean"] < b["table1"][row]["theta_deg"]["mean"]
+
+    transfer = [
+        (rd, "every cell's 95 % interval stays at or below the paper's, as in the headline",
+         dq_k["success"]["k"] == dq_k["success"]["n"]
+         and all(dq_k["table1"][r][c]["ci_high"] <= paper[r][c] for r, c in cells)),
+        (rd, "the interval of max X reaches above the paper's",
+         dq_m["table1"]["max_abs"]["x_cm"]["ci_high"] > paper["max_abs"]["x_cm"]
+         and dq_m["success"]["k"] == dq_m["success"]["n"] - 1),
+        (rd, "it is better on max and RMSE θ and worse on MAE θ",
+         lower(dq_k, p_k, "max_abs") and lower(dq_k, p_k, "rmse") and lower(p_k, dq_k, "mae")),
+        (rd, "in MuJoCo the P-controller is better on all three θ cells",
+         all(lower(p_m, dq_m, row) for row in ("max_abs", "mae", "rmse"))),
+    ]
+    return transfer + [
         (ev, "the DDQN agent of seed 0 is at or below the paper's hardware figure in every cell",
          all(hw["at_or_below_paper"][r][c] for r, c in cells)),
         (ev, "at or below half of it in every cell (max θ", half == []),

@@ -89,7 +89,8 @@ def test_no_committed_result_holds_a_machine_path():
 
     if not (PROJECT_ROOT / ".git").exists():
         pytest.skip("not a git checkout: the committed files are not known")
-    found = subprocess.run(["git", "grep", "-l", "-E", "/tmp/|/home/|/root/", "--", "results"],
+    found = subprocess.run(["git", "grep", "-l", "-E", "/tmp/|/home/|/root/|/work/", "--",
+                            "results"],
                            cwd=PROJECT_ROOT, capture_output=True, text=True)  # fmt: skip
     assert found.returncode in (0, 1), found.stderr
     offenders = found.stdout.split()

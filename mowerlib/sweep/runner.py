@@ -9,7 +9,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from mowerlib.results import write_json_atomic
+from mowerlib.results import repo_relative, write_json_atomic
 from mowerlib.sweep.record import summarise
 from mowerlib.sweep.spec import SweepSpec, point_id, stage_params
 from mowerlib.sweep.stages import finished_record, run_task
@@ -28,7 +28,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, address: str | None = None,
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "spec.json").write_text(json.dumps(spec.__dict__, indent=1, default=list) + "\n")
+    spec_record = repo_relative(spec.__dict__)  # its files as the repository names them
+    (out / "spec.json").write_text(json.dumps(spec_record, indent=1, default=list) + "\n")
     tasks: list[SweepTask] = []
     for point in spec.points():
         pid = point_id(point)

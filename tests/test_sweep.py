@@ -34,6 +34,25 @@ def evaluate_spec(tmp_path, seeds, n=20, **params):
     return path
 
 
+def run_in_process(tmp_path, spec: dict, name: str = "out") -> dict:
+    """`spec` written to `<name>.json` and swept one task after another in this process."""
+    (tmp_path / f"{name}.json").write_text(json.dumps(spec))
+    return run_sweep(load_spec(tmp_path / f"{name}.json"), tmp_path / name, sequential=True,
+                     progress=False)  # fmt: skip
+
+
+def finished_stage(sweep: Path, seed: int, stage: str, source: Path, name: str) -> None:
+    """A finished `stage` of the point {seed} in the sweep folder `sweep`, holding a copy
+    of `source` as its figure `name` (what `from_sweep` reads)."""
+    import shutil
+
+    folder = sweep / "points" / point_id({"seed": seed}) / stage
+    folder.mkdir(parents=True)
+    shutil.copyfile(source, folder / name)
+    (folder / "record.json").write_text(json.dumps(
+        {"stage": stage, "status": "finished", "figures": {stage: name}}))
+
+
 def test_spec_errors_say_what_is_wrong(tmp_path):
     with pytest.raises(ValueError, match="stages must be some of"):
         SweepSpec("x", ("teleport",), {"seed": [0]})
@@ -231,9 +250,7 @@ def test_the_mujoco_stage_runs_the_held_out_world_and_is_the_table(tmp_path):
             "params": {"mujoco": {"agent": str(AGENT), "protocol": "random", "n": 2,
                                   "reality": "default"}},
             "max_retries": 0, "aggregate": "table1"}  # fmt: skip
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    summary = run_sweep(load_spec(tmp_path / "spec.json"), tmp_path / "out", sequential=True,
-                        progress=False)  # fmt: skip
+    summary = run_in_process(tmp_path, spec)
     assert (summary["tasks"], summary["finished"]) == (2, 2), summary["per_task"]
     assert summary["n_seeds"] == 2 and summary["success"]["n"] == 4
     records = [json.loads((Path(t["dir"]) / "summary.json").read_text())
@@ -249,23 +266,15 @@ def test_from_sweep_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_g
     """`from_sweep` takes each seed's agent from another sweep's finished agent stage
     (not trained again); a grid over seed × variation gives one Table I per variation,
     each over its seeds; a seed with no agent there is refused, naming the folder."""
-    import shutil
-
     trained = tmp_path / "trained"
     for seed in (0, 1):
-        folder = trained / "points" / point_id({"seed": seed}) / "agent"
-        folder.mkdir(parents=True)
-        shutil.copyfile(AGENT, folder / "agent.pt")
-        (folder / "record.json").write_text(json.dumps(
-            {"stage": "agent", "status": "finished", "figures": {"agent": "agent.pt"}}))
+        finished_stage(trained, seed, "agent", AGENT, "agent.pt")
     spec = {"name": "var", "stages": ["mujoco"],
             "grid": {"seed": [0, 1], "variation": ["heavy", "wheel_asymmetry"]},
             "params": {"mujoco": {"from_sweep": str(trained), "protocol": "random", "n": 1,
                                   "reality": "default", "detector": "none"}},
             "max_retries": 0, "aggregate": "table1"}  # fmt: skip
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    summary = run_sweep(load_spec(tmp_path / "spec.json"), tmp_path / "out", sequential=True,
-                        progress=False)  # fmt: skip
+    summary = run_in_process(tmp_path, spec)
     assert (summary["tasks"], summary["finished"]) == (4, 4), summary["per_task"]
     groups = summary["groups"]
     assert sorted(groups) == ["variation=heavy", "variation=wheel_asymmetry"]
@@ -275,9 +284,7 @@ def test_from_sweep_reuses_a_sweeps_agents_and_a_variation_grid_aggregates_per_g
     assert worlds["heavy"]["physics"]["chassis_mass_kg"] == 25.5
     assert worlds["wheel_asymmetry"]["physics"]["wheel_radius_asymmetry"] == 0.03
     spec["grid"] = {"seed": [2]}
-    (tmp_path / "spec2.json").write_text(json.dumps(spec))
-    broken = run_sweep(load_spec(tmp_path / "spec2.json"), tmp_path / "out2", sequential=True,
-                       progress=False)  # fmt: skip
+    broken = run_in_process(tmp_path, spec, "out2")
     assert broken["finished"] == 0
     assert "no finished agent stage for seed 2" in json.dumps(broken["per_task"])
 
@@ -286,26 +293,17 @@ def test_from_sweep_supplies_the_detector_and_a_point_runs_the_papers_plain_loop
     """The evaluate stage takes the seed's detector from `from_sweep` too; `loop: plain` runs
     the paper's loop (`ControlConfig.plain`), the default loop otherwise; a bad loop is
     refused naming it."""
-    import shutil
-
     trained = tmp_path / "trained"
-    for stage, src, name in (("agent", AGENT, "agent.pt"),
-                             ("detector", PROJECT_ROOT / "results" / "detector-field.pt",
-                              "detector.pt")):  # fmt: skip
-        folder = trained / "points" / point_id({"seed": 0}) / stage
-        folder.mkdir(parents=True)
-        shutil.copyfile(src, folder / name)
-        (folder / "record.json").write_text(json.dumps(
-            {"stage": stage, "status": "finished", "figures": {stage: name}}))
+    finished_stage(trained, 0, "agent", AGENT, "agent.pt")
+    finished_stage(trained, 0, "detector", PROJECT_ROOT / "results" / "detector-field.pt",
+                   "detector.pt")
     spec = {"name": "loops", "stages": ["evaluate"],
             "grid": {"seed": [0], "cases": [{"controller": "p-controller"}, {"loop": "plain"},
                                             {"loop": "closed"}]},
             "params": {"evaluate": {"from_sweep": str(trained), "protocol": "random", "n": 2,
                                     "reality": "default"}},
             "max_retries": 0, "aggregate": "table1"}  # fmt: skip
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    summary = run_sweep(load_spec(tmp_path / "spec.json"), tmp_path / "out", sequential=True,
-                        progress=False)  # fmt: skip
+    summary = run_in_process(tmp_path, spec)
     by_case = {json.dumps({k: v for k, v in t["point"].items() if k != "seed"}): t
                for t in summary["per_task"]}  # fmt: skip
     bad = by_case['{"loop": "closed"}']

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from mowerlib.sweep.task import SweepTask
+from mowerlib.sweep.task import SweepTask, point_label
 
 __all__ = ["AGGREGATES", "aggregate_table1", "aggregate_robustness"]
 
@@ -48,8 +48,7 @@ def _table1_grouped(runs: list[tuple[dict, dict]]) -> dict:
     more than the seed."""
     groups: dict[str, list] = {}
     for point, fig in runs:
-        label = ",".join(f"{k}={point[k]}" for k in sorted(point) if k not in _SEED_KEYS)
-        groups.setdefault(label, []).append((point, fig))
+        groups.setdefault(point_label(point, _SEED_KEYS), []).append((point, fig))
     if len(groups) > 1:
         return {"groups": {label: _table1_over(group) for label, group in sorted(groups.items())}}
     return _table1_over(runs)

@@ -98,30 +98,33 @@ def _reality_file(point, params, out: Path) -> str:
     return str(path)
 
 
-def _upstream_file(inputs: Mapping, stage: str, params: Mapping | None = None,
-                   point: Mapping | None = None) -> str | None:
-    """The file an upstream stage made (its record's figures name it), as a path; without
-    that stage upstream, the finished `stage` of the point with the same seed in the sweep
-    folder `params.from_sweep` (the same agents and detectors, not made again)."""
+def _upstream_file(inputs: Mapping, stage: str) -> str | None:
+    """The file an upstream stage made (its record's figures name it), as a path."""
     record = inputs.get(stage)
-    if record is None and params is not None and params.get("from_sweep"):
-        seed_point = {"seed": _seed(point or {}, params)}
-        folder = Path(params["from_sweep"]) / "points" / point_id(seed_point) / stage
-        record = finished_record(folder)
-        if record is None:
-            raise ValueError(f"from_sweep {params['from_sweep']} has no finished {stage} "
-                             f"stage for seed {seed_point['seed']} ({folder}); run that "
-                             "sweep first")  # fmt: skip
     if record is None:
         return None
     return str(Path(record["dir"]) / record["figures"][stage])
 
 
+def _input_file(inputs: Mapping, stage: str, params: Mapping, point: Mapping) -> str | None:
+    """The file `stage` (agent, detector) supplies to this point: its upstream stage's,
+    `params.<stage>`, or the finished `stage` of the point with the same seed in the sweep
+    folder `params.from_sweep` (the same agents and detectors, not made again)."""
+    found = _upstream_file(inputs, stage) or params.get(stage)
+    if found is not None or not params.get("from_sweep"):
+        return found
+    seed = _seed(point, params)
+    folder = Path(params["from_sweep"]) / "points" / point_id({"seed": seed}) / stage
+    record = finished_record(folder)
+    if record is None:
+        raise ValueError(f"from_sweep {params['from_sweep']} has no finished {stage} stage "
+                         f"for seed {seed} ({folder}); run that sweep first")  # fmt: skip
+    return str(folder / record["figures"][stage])
+
+
 def _agent_file(inputs: Mapping, params: Mapping, stage: str, point: Mapping) -> str:
     """The point's agent: an agent stage upstream, `params.agent`, or `params.from_sweep`'s."""
-    agent = _upstream_file(inputs, "agent") or params.get("agent")
-    if agent is None and params.get("from_sweep"):
-        agent = _upstream_file(inputs, "agent", params, point)
+    agent = _input_file(inputs, "agent", params, point)
     if agent is None:
         raise ValueError(f"{stage} needs an agent: an agent stage upstream, params.agent, "
                          "or params.from_sweep")  # fmt: skip
@@ -157,9 +160,7 @@ def stage_evaluate(point, params, inputs, out: Path) -> dict:
     """The closed loop (the kinematic world) with this point's agent (upstream,
     `params.agent` or `params.from_sweep`'s) or controller, detector (the same, or none),
     reality and `loop` (default, or the paper's plain one); returns its summary."""
-    detector = _upstream_file(inputs, "detector") or params.get("detector")
-    if detector is None and params.get("from_sweep"):
-        detector = _upstream_file(inputs, "detector", params, point)
+    detector = _input_file(inputs, "detector", params, point)
     controller = point.get("controller", params.get("controller", "ddqn"))
     agent = (_agent_file(inputs, params, "evaluate", point) if controller == "ddqn"
              else controller)  # fmt: skip

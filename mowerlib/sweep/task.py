@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SweepTask", "point_id"]
+__all__ = ["SweepTask", "point_id", "point_label"]
 
 
 @dataclass
@@ -24,8 +24,13 @@ class SweepTask:
     status: str = "pending"  # finished | skipped | failed | not_run
 
 
+def point_label(point: Mapping[str, Any], without: tuple[str, ...] = ()) -> str:
+    """A grid point as text, its keys sorted (`factor=slip,level=0.1`), less `without`."""
+    return ",".join(f"{k}={point[k]}" for k in sorted(point) if k not in without)
+
+
 def point_id(point: Mapping[str, Any]) -> str:
     """A readable, stable folder name for a grid point (`seed=3`, or `factor=slip,level=0.1`)."""
-    text = ",".join(f"{k}={point[k]}" for k in sorted(point))
+    text = point_label(point)
     safe = "".join(c if c.isalnum() or c in "=,.-_" else "_" for c in text)[:80]
     return f"{safe}-{hashlib.sha1(text.encode()).hexdigest()[:6]}"

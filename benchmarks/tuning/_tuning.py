@@ -14,12 +14,15 @@ REALITY = REALITY_PRESETS["default"]
 
 
 def on_validation_starts(policy, control: ControlConfig, detector, seeds, n: int,
-                         protocol: str = "random", reality=REALITY) -> list[dict]:  # fmt: skip
+                         protocol: str = "random", reality=REALITY,
+                         dynamics=None) -> list[dict]:  # fmt: skip
     """Per seed: `n` starts of `protocol` through the closed loop under `reality` (the
     default reality model unless a study names another), `detector` (a loaded
     `MarkerDetector`) or perfect readings (None): the success rate, Table I and the mean
-    signed final heading (a bias the absolute errors hide)."""
-    setup = LoopSetup(detector=detector, style="field", reality=reality, control=control)
+    signed final heading (a bias the absolute errors hide). `dynamics`: the kinematic plant's
+    drive dynamics (`LoopSetup.dynamics`; ranges are drawn per trial), None: none."""
+    setup = LoopSetup(detector=detector, style="field", reality=reality, control=control,
+                      dynamics=dynamics)  # fmt: skip
     figures = []
     for seed in seeds:
         results = run_protocol(policy, protocol, seed=seed, runner="loop",

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from mowerlib.agent.network import QNetwork
+from mowerlib.core import observation_commands_of
 from mowerlib.core.reward import CurriculumPhase, RewardConfig
 from mowerlib.geometry import GeometryConfig
 from mowerlib.results import read_torch_file, torch_bytes, write_atomic
@@ -82,7 +83,9 @@ class Policy:
     """A trained Q network as a policy: observation(s) → greedy action index, or (v, ω).
 
     `act` takes one 12-number observation (returns an int) or a batch (N, 12) (returns (N,)
-    int64); everything runs under `torch.no_grad`.
+    int64); everything runs under `torch.no_grad`. An agent trained with
+    `observation_commands` = k takes 12 + 2k numbers (`observation_commands` says k; the
+    control loop builds them).
     """
 
     def __init__(
@@ -98,6 +101,17 @@ class Policy:
         self.training_summary = training_summary or {}
         self.action_table = np.asarray(docking_config.actions, dtype=float)  # (A, 2)
         self.check_compatible(self.action_table, network.obs_size, source="the network")
+        try:
+            self.observation_commands = observation_commands_of(network.obs_size)
+        except ValueError as exc:
+            raise CheckpointError(f"the network's input does not fit: {exc}") from exc
+        trained = self.training_config.get("observation_commands", 0)
+        if trained != self.observation_commands:
+            raise CheckpointError(
+                f"inconsistent agent: trained with observation_commands={trained!r} but its "
+                f"network takes {network.obs_size} numbers "
+                f"({self.observation_commands} commands beside the readings)"
+            )
 
     @property
     def obs_size(self) -> int:
@@ -115,8 +129,8 @@ class Policy:
         if x.shape[-1] != self.obs_size or x.ndim not in (1, 2):
             raise ValueError(
                 f"an observation must have {self.obs_size} numbers (the last three readings "
-                f"u1, v1, u2, v2), or be a batch of shape (N, {self.obs_size}); got shape "
-                f"{x.shape}"
+                f"u1, v1, u2, v2, then {self.observation_commands} commands), or be a batch of "
+                f"shape (N, {self.obs_size}); got shape {x.shape}"
             )
         if not np.isfinite(x).all():
             raise ValueError("observation contains NaN or inf; hold the last reading instead")

@@ -14,7 +14,7 @@ from typing import Any
 
 from mowerlib.agent.dqn import DQNConfig
 from mowerlib.agent.perturb import PerturbationConfig
-from mowerlib.core import MAX_EPISODE_STEPS, WIDE_START_BOX
+from mowerlib.core import MAX_EPISODE_STEPS, WIDE_START_BOX, observation_size
 from mowerlib.core.dynamics import DynamicsRanges, load_dynamics_ranges
 from mowerlib.reality import RealityConfig
 
@@ -67,6 +67,11 @@ class CurriculumConfig:
     snapshot kept is the best on the plants it trains for. None: the ideal unicycle. Off:
     on plants from the ranges 94 % docked, MAE θ 2.78° against 100 %, 0.75°, five agent
     seeds, results/tuning/train_dynamics.json"""
+    observation_commands: int = 0
+    """the last k commands sent beside the three readings in the observation (each
+    (v / max|v|, ω / max|ω|), zeros at an episode's start; `mowerlib.core.task`): with a
+    command latency (`train_reality`) the command in flight is part of the state, which three
+    readings do not show. 0: the paper's observation"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05
@@ -156,6 +161,13 @@ class CurriculumConfig:
             raise ValueError(f"train_dynamics must be DynamicsRanges or None (a preset name or "
                              f"file goes through load_dynamics_ranges), got "
                              f"{self.train_dynamics!r}")  # fmt: skip
+        observation_size(self.observation_commands)  # an integer ≥ 0, or its error
+        if self.perturb_readings and self.observation_commands:
+            raise ValueError(
+                "perturb_readings perturbs an observation of readings only; with "
+                f"observation_commands={self.observation_commands} set it False (or the "
+                "commands to 0)"
+            )
         if self.num_envs < 1 or self.return_window < 1:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"

@@ -28,6 +28,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from mowerlib.core.task import COMMAND_SIZE, command_scale
+
 __all__ = ["QNetwork", "observation_normalization", "normalized_action_table"]
 
 OBS_HIDDEN = 16  # paper: first layer of the observation head
@@ -37,9 +39,7 @@ HEAD_SIZE = 32  # paper: output of both heads
 def normalized_action_table(actions: np.ndarray) -> np.ndarray:
     """(A, 2) table of (v m/s, ω rad/s) → (v / max|v|, ω / max|ω|), shape (A, 2)."""
     table = np.asarray(actions, dtype=float)
-    scale = np.abs(table).max(axis=0)
-    scale[scale == 0] = 1.0  # a table with all ω = 0 stays all 0
-    return table / scale
+    return table / np.array(command_scale(table))  # a table with all ω = 0 stays all 0
 
 
 def observation_normalization(
@@ -49,12 +49,14 @@ def observation_normalization(
     seed: int = 0,
     u_scale: float | None = None,
     v_scale: float | None = None,
+    commands: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(mean, scale), each (12,): the target reading tiled, and the per-coordinate standard
     deviation of readings over poses drawn from the task envelope (X ∈ ±0.25 m,
     Y ∈ [−0.25, 1] m, θ ∈ ±35°); `u_scale`, `v_scale` replace the scale of the u (v)
-    coordinates (a smaller one magnifies the readings near the target). Deterministic given
-    `seed`."""
+    coordinates (a smaller one magnifies the readings near the target); `commands` (the
+    observation's last commands, already in [−1, 1]) get mean 0 and scale 1. Deterministic
+    given `seed`."""
     rng = np.random.default_rng(seed)
     low = np.array([-0.25, -0.25, np.radians(-35.0)])
     high = np.array([0.25, 1.0, np.radians(35.0)])
@@ -66,8 +68,11 @@ def observation_normalization(
         per_reading[[0, 2]] = u_scale
     if v_scale is not None:
         per_reading[[1, 3]] = v_scale
-    scale = np.tile(per_reading, history_length)
-    return mean, np.maximum(scale, 1e-3)
+    scale = np.maximum(np.tile(per_reading, history_length), 1e-3)
+    if commands:
+        mean = np.concatenate([mean, np.zeros(COMMAND_SIZE * commands)])
+        scale = np.concatenate([scale, np.ones(COMMAND_SIZE * commands)])
+    return mean, scale
 
 
 class QNetwork(nn.Module):

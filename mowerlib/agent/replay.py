@@ -3,7 +3,7 @@
 Each transition stores what the Double DQN update needs — obs, action, reward, next_obs and
 `terminated` (the no-bootstrap flag; a time-limit truncation is stored as not terminated, so
 it bootstraps) — plus what the curriculum reward is a function of: the true reading after
-the step (`next_reading`, the last four numbers of the noise-free next observation) and how
+the step (`next_reading`, the newest reading of the noise-free next observation) and how
 the episode ended there (`end_kind`). `relabel` recomputes every stored reward from those two
 with `curriculum_reward`, so a phase change keeps the buffer.
 
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mowerlib.core import READING_SIZE
+from mowerlib.core import READING_SIZE, mirror_signs, newest_reading, observation_commands_of
 from mowerlib.core.reward import CurriculumPhase, RewardConfig, curriculum_reward
 
 __all__ = ["ReplayBuffer", "ReplayBatch", "mirror_permutation"]
@@ -78,8 +78,10 @@ class ReplayBuffer:
         self.reward = self._data[:, 2 * obs_size]  # (C,) env units
         self.terminated = self._data[:, 2 * obs_size + 1]  # (C,) 1 = no bootstrap
         self._action = self._data[:, 2 * obs_size + 2]  # (C,) stored as float (exact)
-        # u1, u2 of every reading of obs and next_obs: the coordinates a mirror image negates
-        u = [c for c in range(obs_size) if c % READING_SIZE in (0, 2)]
+        # u1, u2 of every reading and ω of every command (`mowerlib.core.task.mirror_signs`)
+        # of obs and next_obs: the numbers a mirror image negates
+        signs = mirror_signs(observation_commands_of(obs_size))
+        u = [c for c, sign in enumerate(signs) if sign < 0]
         self._u_columns = np.array(u + [obs_size + c for c in u])
         self._mirror_sign = np.ones((2, self._row), dtype=np.float32)  # row 1: a mirror image
         self._mirror_sign[1, self._u_columns] = -1.0
@@ -103,12 +105,12 @@ class ReplayBuffer:
         next_reading: np.ndarray | None = None,
     ) -> None:
         """Store N transitions (each argument has N rows). `next_reading` defaults to the
-        last four numbers of `next_obs` (right when the observations are noise-free)."""
+        newest reading of `next_obs` (right when the observations are noise-free)."""
         n = len(action)
         if n > self.capacity:
             raise ValueError(f"cannot add {n} transitions to a buffer of capacity {self.capacity}")
         if next_reading is None:
-            next_reading = np.asarray(next_obs)[:, -READING_SIZE:]
+            next_reading = newest_reading(next_obs)
         idx = (self._next + np.arange(n)) % self.capacity  # (N,)
         self.obs[idx] = obs
         self._action[idx] = action
@@ -125,7 +127,8 @@ class ReplayBuffer:
 
         `mirror`: the action permutation of the task's left–right mirror image (see
         `mirror_permutation`); when given, each sampled transition is replaced by its mirror
-        image with probability 1/2 (every u negated, ω negated; the reward is unchanged).
+        image with probability 1/2 (every u negated, ω negated, in the action and in the
+        commands an observation holds; the reward is unchanged).
         """
         if self._size == 0:
             raise ValueError("cannot sample from an empty replay buffer")

@@ -22,7 +22,7 @@ from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.agent.validation import GreedyValidation, select_snapshot
-from mowerlib.core import OBSERVATION_SIZE, READING_SIZE, DockingConfig
+from mowerlib.core import DockingConfig, newest_reading, observation_size
 from mowerlib.geometry import Geometry
 
 __all__ = [
@@ -156,7 +156,7 @@ def store_transitions(
         agent_next,
         terminated,
         info["end_kind"],
-        next_reading=true_next[:, -READING_SIZE:],
+        next_reading=newest_reading(true_next),
     )
     return agent_next
 
@@ -204,19 +204,22 @@ class CurriculumTrainer:
         self.log_csv, self.progress = log_csv, progress
         self.callback, self.callback_every = callback, callback_every
         self.n = n = cfg.num_envs
-        self.venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=cfg.max_episode_steps,
-                                          curriculum_phase=1, config=self.docking,
-                                          reality=cfg.train_reality,
-                                          dynamics=cfg.train_dynamics)  # fmt: skip
+        self.venv = MowerDockingVectorEnv(
+            num_envs=n, max_episode_steps=cfg.max_episode_steps, curriculum_phase=1,
+            config=self.docking, reality=cfg.train_reality, dynamics=cfg.train_dynamics,
+            observation_commands=cfg.observation_commands,
+        )  # fmt: skip
         geometry = Geometry(self.docking.geometry)
         self.target_v = geometry.target_v
         self.target_y = float(geometry.target_pose[1])
         obs_mean, obs_scale = observation_normalization(
-            geometry, u_scale=cfg.observation_u_scale, v_scale=cfg.observation_v_scale
+            geometry, u_scale=cfg.observation_u_scale, v_scale=cfg.observation_v_scale,
+            commands=cfg.observation_commands,
         )
         actions = self.docking.action_array
         self.agent = DoubleDQN(self.dqn, actions, obs_mean, obs_scale)
-        self.buffer = ReplayBuffer(self.dqn.buffer_size, OBSERVATION_SIZE, seed=[self.dqn.seed, 2])
+        obs_size = observation_size(cfg.observation_commands)
+        self.buffer = ReplayBuffer(self.dqn.buffer_size, obs_size, seed=[self.dqn.seed, 2])
         self.mirror = mirror_permutation(actions, geometry) if cfg.mirror_augmentation else None
         image_size = (self.docking.geometry.image_width, self.docking.geometry.image_height)
         self.perturb = (
@@ -237,6 +240,7 @@ class CurriculumTrainer:
                 task=self.task,
                 reality=cfg.train_reality,
                 dynamics=cfg.train_dynamics,
+                observation_commands=cfg.observation_commands,
             )  # fmt: skip
             if cfg.select_best_policy
             else None

@@ -39,6 +39,7 @@ class GreedyValidation:
         task: DockingConfig | None = None,
         reality: RealityConfig | None = None,
         dynamics: DynamicsRanges | None = None,
+        observation_commands: int = 0,
     ) -> None:
         rng = np.random.default_rng(seed)
         low, high = docking.start_low_high()
@@ -49,7 +50,8 @@ class GreedyValidation:
         self.poses = poses
         self.max_episode_steps = max_episode_steps
         self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking,
-                                          reality=reality, dynamics=dynamics)  # fmt: skip
+                                          reality=reality, dynamics=dynamics,
+                                          observation_commands=observation_commands)  # fmt: skip
         # the actuation's and the dynamics' draws, the same in every run (common random
         # numbers)
         drawn = reality is not None or dynamics is not None

@@ -27,7 +27,7 @@ from mowerlib.control.stages import (
     SlowZone,
     StopRule,
 )
-from mowerlib.core import HISTORY_LENGTH, READING_SIZE
+from mowerlib.core import COMMAND_SIZE, HISTORY_LENGTH, READING_SIZE, command_scale
 from mowerlib.geometry import Geometry, GeometryConfig
 
 __all__ = ["ControlLoop", "LoopOutcome", "Plant", "Sensor", "one_sensor", "run_closed_loop",
@@ -73,6 +73,10 @@ class ControlLoop:
         self.config = config or ControlConfig()
         self.slow_zone = SlowZone(self.actions, self.config)
         self.stop_rule = StopRule(self.config)
+        # a policy trained with the last commands in its observation
+        # (`CurriculumConfig.observation_commands`) is given the commands this loop sent
+        self.observation_commands = int(getattr(policy, "observation_commands", 0))
+        self._command_scale = np.array(command_scale(self.actions))
         self.reset()
 
     def reset(self) -> None:
@@ -80,6 +84,8 @@ class ControlLoop:
         self.misses = MissingMarkers(self.geometry, self.config)
         self.prediction = LatencyPrediction(self.geometry, self.config)
         self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY_LENGTH)
+        k = self.observation_commands
+        self.sent: deque[np.ndarray] = deque([np.zeros(COMMAND_SIZE)] * k, maxlen=max(k, 1))
         self.steps = 0
         self.stopped = False
         self.last_pose: np.ndarray | None = None
@@ -118,7 +124,7 @@ class ControlLoop:
         action, v, omega = self.slow_zone.command(self.policy, obs, slow)
         if self.stop_rule.after_policy(rest, v):
             return self._stop("observed_y", held, missed, pose)
-        self.prediction.record(v, omega)
+        self._record(v, omega)
         return Decision(v, omega, action, False, "", held, pose, missed)
 
     def _readings_of(self, frame: np.ndarray | None, readings: np.ndarray | None) -> np.ndarray:
@@ -153,17 +159,25 @@ class ControlLoop:
         return self.policy_geometry.marker_centers(np.asarray(at, dtype=float))[0]
 
     def _observation(self, readings: np.ndarray) -> np.ndarray:
-        """The policy's input (12,): its last three readings, oldest first."""
+        """The policy's input (12 + 2k,): its last three readings, oldest first, then the
+        last k commands this loop sent (zeros before the first), as the env builds them."""
         if not self.policy_history:
             self.policy_history.extend([readings] * HISTORY_LENGTH)
         else:
             self.policy_history.append(readings)
-        return np.concatenate(list(self.policy_history)).astype(np.float32)
+        parts = list(self.policy_history) + (list(self.sent) if self.observation_commands else [])
+        return np.concatenate(parts).astype(np.float32)
+
+    def _record(self, v: float, omega: float) -> None:
+        """A command sent: for the latency prediction and the policy's command history."""
+        self.prediction.record(v, omega)
+        if self.observation_commands:
+            self.sent.append(np.array([v, omega]) / self._command_scale)
 
     def _wait(self, held: np.ndarray, missed: int) -> Decision:
         if self.misses.never_seen_too_long:
             return self._stop("markers_lost", held, missed)
-        self.prediction.record(0.0, 0.0)
+        self._record(0.0, 0.0)
         return Decision(0.0, 0.0, None, False, "waiting_for_markers", held,
                         np.full(3, np.nan), missed)  # fmt: skip
 

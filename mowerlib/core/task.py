@@ -17,6 +17,12 @@ __all__ = [
     "READING_SIZE",
     "HISTORY_LENGTH",
     "OBSERVATION_SIZE",
+    "COMMAND_SIZE",
+    "observation_size",
+    "observation_commands_of",
+    "mirror_signs",
+    "command_scale",
+    "newest_reading",
     "MAX_EPISODE_STEPS",
     "SUCCESS_X_M",
     "SUCCESS_THETA_DEG",
@@ -29,7 +35,8 @@ __all__ = [
 
 READING_SIZE = 4  # (u1, v1, u2, v2): the two markers' normalized box centers
 HISTORY_LENGTH = 3  # readings in one observation, oldest first
-OBSERVATION_SIZE = HISTORY_LENGTH * READING_SIZE
+OBSERVATION_SIZE = HISTORY_LENGTH * READING_SIZE  # the paper's observation: readings only
+COMMAND_SIZE = 2  # (v, ω) of one command sent, each over the action table's largest |v|, |ω|
 MAX_EPISODE_STEPS = 300  # control periods (60 s at 5 Hz): twice the slowest straight approach
 SUCCESS_X_M = 0.04  # the paper's success at the stop: |X| < 4 cm ...
 SUCCESS_THETA_DEG = 7.0  # ... and |θ| < 7°
@@ -99,3 +106,51 @@ class CurriculumPhaseMixin:
         if "phase" in options:
             self.curriculum_phase = options["phase"]
         return options
+
+
+# ---------------------------------------------------------------------- the observation
+# The paper's observation is the last three readings, oldest first (12 numbers). A
+# command-aware observation (`CurriculumConfig.observation_commands` = k) appends the last k
+# commands sent, oldest first, each (v / max|v|, ω / max|ω|) over the action table: with
+# latency the command in flight is part of the state, and three readings do not show it.
+# Zeros before the first command of an episode (the mower at rest).
+
+
+def observation_size(commands: int = 0) -> int:
+    """Numbers in one observation with the last `commands` commands beside the readings."""
+    if not isinstance(commands, int) or isinstance(commands, bool) or commands < 0:
+        raise ValueError(f"observation_commands must be an integer ≥ 0, got {commands!r}")
+    return OBSERVATION_SIZE + COMMAND_SIZE * commands
+
+
+def observation_commands_of(size: int) -> int:
+    """The number of commands in an observation of `size` numbers (the inverse of
+    `observation_size`); a size no such observation has is an error naming the sizes."""
+    extra = int(size) - OBSERVATION_SIZE
+    if extra < 0 or extra % COMMAND_SIZE:
+        raise ValueError(
+            f"an observation has {OBSERVATION_SIZE} + {COMMAND_SIZE}·k numbers (three readings, "
+            f"then k commands), got {size}"
+        )
+    return extra // COMMAND_SIZE
+
+
+def mirror_signs(commands: int = 0) -> tuple[float, ...]:
+    """Each observation number's sign in the task's left–right mirror image: u1, u2 of every
+    reading and ω of every command negate; v1, v2 and v stay."""
+    readings = (-1.0, 1.0, -1.0, 1.0) * HISTORY_LENGTH
+    return readings + (1.0, -1.0) * commands
+
+
+def newest_reading(obs):
+    """The newest reading (…, 4) of observations (…, 12 + 2k): the numbers just before the
+    commands (the last four when there are none)."""
+    return obs[..., OBSERVATION_SIZE - READING_SIZE : OBSERVATION_SIZE]
+
+
+def command_scale(action_table) -> tuple[float, float]:
+    """(max |v|, max |ω|) over an action table of (v, ω) rows: what a command's numbers are
+    divided by, in the observation and the network's action head (1 where a column is all 0)."""
+    v = max(abs(float(row[0])) for row in action_table)
+    w = max(abs(float(row[1])) for row in action_table)
+    return (v or 1.0, w or 1.0)

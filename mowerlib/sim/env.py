@@ -11,13 +11,15 @@ import numpy as np
 from gymnasium import spaces
 
 from mowerlib.core import (
+    COMMAND_SIZE,
     HISTORY_LENGTH,
-    OBSERVATION_SIZE,
     READING_SIZE,
     SCALAR,
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
+    command_scale,
+    observation_size,
     readings_from_boxes,
     reward_terms,
     step_end,
@@ -79,6 +81,11 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
     counted in `info["missed_readings"]`. Readings are clipped to [-1, 1] (a marker leaving
     the image ends the episode).
 
+    With `observation_commands` = k > 0 the observation is `Box(-1, 1, (12 + 2k,))`: the
+    readings, then the last k commands sent, oldest first, each (v / max|v|, ω / max|ω|)
+    over the action table; zeros at reset (at rest). With a command latency the command in
+    flight is part of the state (`CurriculumConfig.observation_commands`).
+
     ## Rewards
 
     The paper's curriculum reward for phase i = 1..4 (`curriculum_phase`), with
@@ -121,6 +128,7 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
     - `marker_reader`: the image → readings callable for `"image"` (a detector).
     - `render_mode`: `"rgb_array"` gives the camera image.
     - `config`: a `DockingConfig` (action table, geometry, start, workspace, reward weights).
+    - `observation_commands`: the last k commands beside the readings (default 0: the paper's).
 
     `info` carries `pose` (X m, Y m, θ rad, the true pose), `readings` (the newest reading),
     `reward_terms`, `end_kind`, `failure`, `curriculum_phase` and `missed_readings`.
@@ -135,6 +143,7 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         marker_reader: MarkerReader | None = None,
         render_mode: str | None = None,
         config: DockingConfig | None = None,
+        observation_commands: int = 0,
     ) -> None:
         self.config = config if config is not None else DockingConfig()
         if not isinstance(self.config, DockingConfig):
@@ -165,7 +174,12 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         # per-action (chord, half turn, turn) of the exact arc step, as the vector env's
         self._arcs = tuple(arc_terms(v, w, self.config.dt_s, SCALAR) for v, w in self._actions)
         self.action_space = spaces.Discrete(len(self._actions))
-        self.observation_space = spaces.Box(-1.0, 1.0, shape=(OBSERVATION_SIZE,), dtype=np.float32)
+        size = observation_size(observation_commands)
+        self.observation_commands = int(observation_commands)
+        v_max, w_max = command_scale(self._actions)
+        self._command_numbers = tuple((v / v_max, w / w_max) for v, w in self._actions)
+        self._commands: list[float] = []
+        self.observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
 
         self._target_v = self.geometry.target_v
         self._target_y = float(self.geometry.target_pose[1])  # a float: the step runs on floats
@@ -192,8 +206,9 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         reading, _ = self._read(*self._pose, previous=None)
         self._reading = reading
         self._history = list(reading) * HISTORY_LENGTH
+        self._commands = [0.0] * (COMMAND_SIZE * self.observation_commands)
         info = self._info(reading, None, EndKind.RUNNING, "")
-        return np.array(self._history, dtype=np.float32), info
+        return np.array(self._history + self._commands, dtype=np.float32), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         index = check_action_index(action, len(self._actions))
@@ -213,8 +228,11 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         reward, terms = reward_terms(
             reading, end_kind, self._phase_params, self._target_v, cfg.reward, SCALAR
         )
+        if self._commands:  # the command just sent, newest last
+            del self._commands[:COMMAND_SIZE]
+            self._commands.extend(self._command_numbers[index])
         info = self._info(reading, terms, end_kind, failure)
-        obs = np.array(history, dtype=np.float32)
+        obs = np.array(history + self._commands, dtype=np.float32)
         return obs, reward, end_kind != EndKind.RUNNING, False, info
 
     def render(self) -> np.ndarray | None:

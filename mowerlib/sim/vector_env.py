@@ -21,6 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mowerlib.core import (
+    COMMAND_SIZE,
     HISTORY_LENGTH,
     MAX_EPISODE_STEPS,
     OBSERVATION_SIZE,
@@ -28,6 +29,8 @@ from mowerlib.core import (
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
+    command_scale,
+    observation_size,
     readings_from_boxes,
     reward_terms,
     step_end,
@@ -60,6 +63,9 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
     or `DynamicsRanges` (each mower's config drawn at each of its episode starts from the
     env's generator, after the reality model's draws). None (the default): no dynamics, every
     output bit for bit as without the option (tests/test_train_dynamics.py).
+
+    `observation_commands` = k: each observation also holds the last k commands sent
+    (`mowerlib.core.task`; zeros at an episode's start), `observation_size(k)` numbers.
     """
 
     metadata = {
@@ -77,6 +83,7 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         render_mode: str | None = None,
         reality: RealityConfig | None = None,
         dynamics: DynamicsConfig | DynamicsRanges | None = None,
+        observation_commands: int = 0,
     ) -> None:
         if not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -111,7 +118,12 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         self._dynamics = VectorDynamics(dynamics, self.num_envs) if dynamics is not None else None
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        size = OBSERVATION_SIZE
+        size = observation_size(observation_commands)
+        self.observation_commands = int(observation_commands)
+        v_max, w_max = command_scale(table)
+        self._command_rows = np.stack([table[:, 0] / v_max, table[:, 1] / w_max]).astype(
+            np.float32
+        )  # (2, A): each action's (v, ω) as the observation holds it
         self.single_observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
@@ -177,10 +189,14 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         truncated = ~terminated & (self._steps >= self.max_episode_steps)
 
         readings = planar.T  # (N, 4)
-        hist = self._hist  # (12, N): shift the history by one reading, newest last
-        hist[:-READING_SIZE] = hist[READING_SIZE:]
-        hist[-READING_SIZE:] = planar
-        obs = hist.T.copy()  # (N, 12)
+        hist = self._hist  # (12 + 2k, N): shift the history by one reading, newest last
+        r = OBSERVATION_SIZE
+        hist[: r - READING_SIZE] = hist[READING_SIZE:r]
+        hist[r - READING_SIZE : r] = planar
+        if self.observation_commands:  # ... and by one command, the one just sent last
+            hist[r:-COMMAND_SIZE] = hist[r + COMMAND_SIZE :]
+            hist[-COMMAND_SIZE:] = self._command_rows[:, actions]
+        obs = hist.T.copy()  # (N, 12 + 2k)
         self._x, self._y, self._th = x, y, th
         pose = np.stack([x, y, th], axis=1)  # (N, 3)
         info: dict[str, Any] = {
@@ -229,9 +245,14 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         return readings_from_boxes(boxes)  # (4, N), (N,)
 
     def _first_obs(self, poses: np.ndarray) -> np.ndarray:
-        """The history at reset for poses (K, 3), as (12, K): the first reading three times."""
+        """The history at reset for poses (K, 3), as (12 + 2k, K): the first reading three
+        times, then k commands of zeros (at rest)."""
         planar, _ = self._read_planar(poses[:, 0], poses[:, 1], poses[:, 2])
-        return np.tile(planar, (HISTORY_LENGTH, 1)).astype(np.float32)
+        hist = np.tile(planar, (HISTORY_LENGTH, 1)).astype(np.float32)
+        if not self.observation_commands:
+            return hist
+        rest = np.zeros((COMMAND_SIZE * self.observation_commands, len(poses)), np.float32)
+        return np.concatenate([hist, rest])
 
     def _draw_starts(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """k start poses from the paper's distribution, with their first observations."""

@@ -21,11 +21,12 @@ from gymnasium.envs.mujoco import MujocoEnv  # noqa: E402
 
 from mowerlib.core import (  # noqa: E402
     HISTORY_LENGTH,
-    OBSERVATION_SIZE,
     SCALAR,
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
+    command_scale,
+    observation_size,
     readings_from_boxes,
     reward_terms,
     step_end,
@@ -77,6 +78,8 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
     `observation_source="geometry"`: the projection of the body's planar pose (fast);
     `"segmentation"`: box centers of the markers' pixels in MuJoCo's segmentation render
     (the body's tilt on bumps included; a hidden marker holds its last reading).
+    `observation_commands` = k: the last k commands sent follow the readings, as in
+    `MowerDockingEnv` (12 + 2k numbers).
 
     ## Rewards
 
@@ -121,7 +124,7 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         self, curriculum_phase: int = 1, bumps_m: float = 0.0,
         world: MujocoWorldConfig | None = None, scene: SceneConfig | None = None,
         observation_source: str = "geometry", render_mode: str | None = None,
-        config: DockingConfig | None = None,
+        config: DockingConfig | None = None, observation_commands: int = 0,
     ) -> None:  # fmt: skip
         if observation_source not in OBSERVATION_SOURCES:
             raise ValueError(
@@ -143,7 +146,13 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         path = Path(self._model_dir.name) / "mower_docking.xml"
         path.write_text(mjcf_xml(self.config.geometry, self.world, self.scene_config))
         g = self.config.geometry
-        observation_space = spaces.Box(-1.0, 1.0, (OBSERVATION_SIZE,), np.float32)
+        # the last k commands sent beside the readings, as the kinematic env's option
+        size = observation_size(observation_commands)
+        self.observation_commands = int(observation_commands)
+        v_max, w_max = command_scale(self.config.actions)
+        self._command_scale = (v_max, w_max)
+        self.commands: deque[tuple] = deque(maxlen=max(self.observation_commands, 1))
+        observation_space = spaces.Box(-1.0, 1.0, (size,), np.float32)
         super().__init__(str(path), self.world.substeps, observation_space, render_mode,
                          width=g.image_width, height=g.image_height,
                          camera_name=CAMERA_NAME)  # fmt: skip
@@ -185,6 +194,8 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         reading, _ = self._reading()
         self.history.clear()
         self.history.extend([reading] * HISTORY_LENGTH)
+        self.commands.clear()
+        self.commands.extend([(0.0, 0.0)] * self.observation_commands)
         return self._observation()
 
     def _get_reset_info(self) -> dict[str, Any]:
@@ -205,6 +216,8 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         reward, terms = reward_terms(reading, end_kind, self._phase_params, self.target_v,
                                      self.config.reward, SCALAR)  # fmt: skip
         self.history.append(reading)
+        if self.observation_commands:
+            self.commands.append((v / self._command_scale[0], omega / self._command_scale[1]))
         info = {
             "pose": np.array((x, y, theta)),
             "readings": np.array(reading),
@@ -240,7 +253,8 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         return reading, bool(in_view)
 
     def _observation(self) -> np.ndarray:
-        return np.concatenate(self.history).astype(np.float32)
+        parts = [*self.history, *self.commands] if self.observation_commands else self.history
+        return np.concatenate(parts).astype(np.float32)
 
     def close(self) -> None:
         super().close()

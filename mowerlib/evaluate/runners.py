@@ -55,6 +55,13 @@ _END_NAMES = {EndKind.DOCKED: "docked", EndKind.FAILED: "failed"}
 _LOOP_ENDS = {"observed_y": "docked", "markers_lost": "failed", "max_steps": "time_limit"}
 
 
+def _commands_of(policy_fn) -> int:
+    """The commands beside the readings the policy takes (`Policy.observation_commands`; a
+    bound method's object's), 0 for the paper's observation."""
+    owner = getattr(policy_fn, "__self__", policy_fn)
+    return int(getattr(owner, "observation_commands", 0))
+
+
 def _no_setup(name: str, setup: LoopSetup | None) -> None:
     if setup is not None:
         raise ValueError(f"setup applies to the 'loop' runner only, not {name!r}")
@@ -69,7 +76,8 @@ def _run_vector(
 
     _no_setup("vector", setup)
     n = len(trials)
-    venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=max_steps, config=docking)
+    venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=max_steps, config=docking,
+                                 observation_commands=_commands_of(policy_fn))  # fmt: skip
     poses = [(t.start_x_m, t.start_y_m, t.start_theta_deg) for t in trials]
     obs, _ = venv.reset(seed=trials[0].seed if trials else 0, options={"pose": poses})
     target_y = float(venv.geometry.target_pose[1])
@@ -105,7 +113,7 @@ def _run_single(
 
     _no_setup("single", setup)
     results = []
-    env = MowerDockingEnv(config=docking)
+    env = MowerDockingEnv(config=docking, observation_commands=_commands_of(policy_fn))
     target_y = float(env.geometry.target_pose[1])
     for t in trials:
         obs, info = env.reset(

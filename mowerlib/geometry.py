@@ -332,7 +332,11 @@ class Geometry:
         Starts from the intersection of each marker's viewing ray with the top-surface plane
         (exact for a point marker), then refines by Gauss–Newton over the bounding-box-center
         model, so noise-free readings are recovered to numerical precision and noisy ones in
-        the least-squares sense. Rows with non-finite readings give NaN.
+        the least-squares sense. Rows with non-finite readings give NaN, and so do rows no
+        pose explains (e.g. the front marker seen below the rear one, or the two far apart:
+        the iteration leaves the poses the camera can see; about one in ten of uniformly
+        random readings), without a floating-point warning: NaN is the answer, not an
+        accident.
         """
         z = np.atleast_2d(np.asarray(readings, dtype=float))
         if z.shape[-1] != 4:
@@ -343,6 +347,13 @@ class Geometry:
         zf = np.where(finite[:, None], z, self.target_readings)
         pose = self._pose_from_rays(zf)
         eps = np.array([1e-6, 1e-6, 1e-6])
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            pose = self._refine(zf, pose, eps, iterations, tol)
+        pose[~(finite & np.isfinite(pose).all(axis=1))] = np.nan
+        return pose
+
+    def _refine(self, zf, pose, eps, iterations: int, tol: float) -> np.ndarray:
+        """Gauss–Newton steps of `estimate_pose` from `pose`, on finite readings `zf`."""
         for _ in range(iterations):
             pred = self.marker_centers(pose)  # (N, 4)
             resid = zf - pred
@@ -357,7 +368,6 @@ class Geometry:
             pose = pose + delta
             if np.max(np.abs(delta)) < tol:
                 break
-        pose[~finite] = np.nan
         return pose
 
     def _pose_from_rays(self, z: np.ndarray) -> np.ndarray:

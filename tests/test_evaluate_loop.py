@@ -125,3 +125,31 @@ def test_readings_that_no_longer_give_a_pose_stop_the_mower_not_the_loop(monkeyp
     decision = loop.step(readings=readings)
     assert decision.stop and decision.reason == "markers_lost"
     assert (decision.v, decision.omega) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("control", [ControlConfig(), ControlConfig.plain()],
+                         ids=["default", "plain"])  # fmt: skip
+def test_a_complete_reading_no_pose_explains_is_a_miss_not_a_stop(control, recwarn):
+    """A false detection far off the mower (seen at dusk) gives four finite numbers that no
+    pose explains: the loop holds the last reading and goes on, gate on or off, counting it,
+    where it used to stop the mower as if the markers were lost (and print NaN warnings)."""
+    from mowerlib.control import ControlLoop
+    from mowerlib.geometry import Geometry
+
+    docking = DockingConfig()
+    geometry = Geometry(docking.geometry)
+    unposed = np.array([0.27392337, -0.46042657, -0.91805295, -0.96694473])
+    assert not np.isfinite(geometry.estimate_pose(unposed)).any()
+    loop = ControlLoop(P, docking.action_array, geometry, config=control)
+    good = geometry.marker_centers(np.array([0.02, 0.5, 0.05]))[0]
+    first = loop.step(readings=good)
+    held = loop.step(readings=unposed)
+    assert not first.stop and not held.stop and held.missed == 2 and held.v > 0
+    np.testing.assert_array_equal(held.readings, good)
+    assert loop.unposed == 1 and loop.missed_total == 2
+    assert not loop.step(readings=good).stop
+    # the first reading of a run, with nothing to hold: the loop waits, it does not move
+    loop.reset()
+    waiting = loop.step(readings=unposed)
+    assert not waiting.stop and waiting.reason == "waiting_for_markers" and waiting.v == 0.0
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]

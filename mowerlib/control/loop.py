@@ -96,7 +96,13 @@ class ControlLoop:
 
     @property
     def rejected(self) -> int:
+        """Complete readings the gate refused as implausible."""
         return self.gate.rejected
+
+    @property
+    def unposed(self) -> int:
+        """Complete readings no pose explains (refused as misses, gate on or off)."""
+        return self.gate.unposed
 
     # ------------------------------------------------------------------ one frame
     def step(self, frame: np.ndarray | None = None, readings: np.ndarray | None = None) -> Decision:
@@ -148,7 +154,8 @@ class ControlLoop:
         if missing.any():
             return missing, None
         if not (self.gate.enabled and np.isfinite(self.misses.last).all()):
-            return missing, self.geometry.estimate_pose(raw)[0]
+            pose = self.gate.pose_of(raw)  # None: no pose explains it, a miss
+            return (missing, pose) if pose is not None else (~missing, None)
         passed, pose = self.gate.check(raw, self.last_pose)
         return (missing, pose) if passed else (np.ones(READING_SIZE, dtype=bool), None)
 

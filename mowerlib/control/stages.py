@@ -41,7 +41,10 @@ Pose = tuple[float, float, float]
 
 
 class ReadingGate:
-    """Rejects a complete reading that cannot be right; counts the rejections."""
+    """Rejects a complete reading that cannot be right; counts the rejections. A reading no
+    pose explains at all (the least-squares estimate is not finite: e.g. a false detection
+    far off the mower at dusk) is refused whether or not the gate is on (`unposed`): the
+    loop treats it as a miss instead of stopping on a pose it does not have."""
 
     def __init__(self, geometry: Geometry, config: ControlConfig) -> None:
         self.geometry = geometry
@@ -49,6 +52,15 @@ class ReadingGate:
         gcfg = geometry.config
         self.pixel_scale = np.array([gcfg.image_width, gcfg.image_height] * 2) / 2
         self.rejected = 0
+        self.unposed = 0  # complete readings with no finite pose, refused even with the gate off
+
+    def pose_of(self, raw: np.ndarray) -> np.ndarray | None:
+        """The pose estimate (3,) of a complete reading, None (counted) when it is not finite."""
+        pose = self.geometry.estimate_pose(raw)[0]
+        if np.isfinite(pose).all():
+            return pose
+        self.unposed += 1
+        return None
 
     @property
     def enabled(self) -> bool:
@@ -58,7 +70,9 @@ class ReadingGate:
     def check(self, raw: np.ndarray, last_pose: np.ndarray | None) -> tuple[bool, np.ndarray]:
         """(whether `raw` (4,) passes, its pose estimate (3,)) for a complete reading."""
         cfg = self.config
-        pose = self.geometry.estimate_pose(raw)[0]
+        pose = self.pose_of(raw)
+        if pose is None:
+            return False, np.full(3, np.nan)
         residual = np.abs((self.geometry.marker_centers(pose)[0] - raw) * self.pixel_scale).max()
         implausible = cfg.gate_residual_px > 0 and residual > cfg.gate_residual_px
         if last_pose is not None:

@@ -134,6 +134,38 @@ def test_failed_to_detect_says_why_from_the_frames(policy, level, says):
     assert not r.success and mower.pose == mower.trajectory[0]
 
 
+class Dropout:
+    """The truth sensor, blind (both markers missing) for `frames` frames from frame `start`:
+    a detector that loses the mower for a moment (seen at dusk)."""
+
+    def __init__(self, sensor, start=6, frames=6):
+        self.sensor, self.start, self.frames, self.n = sensor, start, frames, 0
+
+    def observe(self, pose):
+        self.n += 1
+        if self.start <= self.n < self.start + self.frames:
+            return {"readings": np.full(4, np.nan)}
+        return self.sensor.observe(pose)
+
+
+def test_an_approach_that_lost_the_markers_is_retried_where_it_stopped(policy):
+    """Lost for six frames mid-approach: the loop stops the mower (markers_lost after three);
+    the behaviour waits at rest, sees them again and approaches from there, as Nav2 retries.
+    With no retries allowed, the same loss ends failed_to_control, saying so."""
+    loop, mower, sensor = setting(policy)
+    feedback = []
+    r = DockingBehaviour(loop, on_feedback=feedback.append).dock(mower, Dropout(sensor))
+    assert r.success and r.retries == 1 and len(r.approaches) == 2, r.detail
+    assert r.approaches[0].reason == "markers_lost" and r.approaches[1].reason == "observed_y"
+    lost_at = r.approaches[0].final_pose
+    assert 0.0 < lost_at[1] < 0.9  # stopped on the way, well short of the line
+    assert "retry" in [f.state for f in feedback]
+    loop, mower, sensor = setting(policy)
+    r = DockingBehaviour(loop, BehaviourConfig(max_retries=0)).dock(mower, Dropout(sensor))
+    assert r.error_code == "failed_to_control" and r.detail == "markers_lost after 0 retries"
+    assert mower.pose[1] == pytest.approx(lost_at[1], abs=1e-9)  # the same loss, at rest
+
+
 def test_undock_reverses_to_the_staging_pose(policy):
     loop, mower, sensor = setting(policy)
     behaviour = DockingBehaviour(loop)

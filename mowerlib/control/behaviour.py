@@ -8,10 +8,17 @@ waiting ──markers seen──▶ approach ──at the line──▶ verify �
    │ timeout                 │ lost / step limit       │ no contact
    ▼                         ▼                         ▼
 FAILED_TO_DETECT       FAILED_TO_CONTROL         retry: reverse straight back to the staging
-                                                 pose on the pose estimate, approach again
-                                                 (≤ max_retries), else FAILED_TO_CHARGE
+                       (markers lost: retry,     pose on the pose estimate, approach again
+                       waiting for them where    (≤ max_retries), else FAILED_TO_CHARGE
+                       it stopped, ≤ max_retries)
 undock: reverse from the station to the staging pose
 ```
+
+As Nav2's docking server retries an approach that failed on the way (its `max_retries`
+counts every kind of failure), an approach that lost the markers is tried again: the mower
+is at rest where the loop stopped it, waits for the markers as at the start (up to
+`detect_timeout_s`; not seen again: FAILED_TO_DETECT, saying why) and approaches from there.
+The step limit is not retried.
 
 The camera check (`camera_check`), at every arrival at the line: where the camera puts the
 mower at rest (the loop's estimate through the calibrated camera, or the nominal one when
@@ -133,8 +140,14 @@ class DockingBehaviour:
                 if not seen:
                     return self._result(plant, "failed_to_detect", approaches,
                                         self._why_not_seen())
+                if outcome.reason == "markers_lost" and self._retries < self.config.max_retries:
+                    self._retries += 1  # at rest where the loop stopped it: look again
+                    self._set("retry")
+                    continue
                 if outcome.reason != "observed_y":
-                    return self._result(plant, "failed_to_control", approaches, outcome.reason)
+                    detail = outcome.reason + (f" after {self._retries} retries"
+                                               if outcome.reason == "markers_lost" else "")
+                    return self._result(plant, "failed_to_control", approaches, detail)
                 if self._verify(plant):
                     self._set("charging")
                     moved = self.camera_check(True, [self._rest])
@@ -299,7 +312,8 @@ class DockingBehaviour:
         readings = np.asarray(readings, dtype=float).reshape(-1)
         if not np.isfinite(readings).all():
             return None
-        return self.loop.geometry.estimate_pose(readings)[0]
+        pose = self.loop.geometry.estimate_pose(readings)[0]
+        return pose if np.isfinite(pose).all() else None  # no pose explains it: a miss
 
     # ------------------------------------------------------------------ bookkeeping
     def _set(self, state: str) -> None:

@@ -318,3 +318,27 @@ def test_from_sweep_supplies_the_detector_and_a_point_runs_the_papers_plain_loop
     assert (plain["stop_rule"], plain["compensate_latency"]) == ("paper", False)
     assert (default["stop_rule"], default["compensate_latency"]) == ("predictive", True)
     assert sorted(summary["groups"]) == ["controller=p-controller", "loop=plain"]
+
+
+def test_agent_from_sweep_takes_the_agents_from_one_sweep_and_the_detectors_from_another(
+    tmp_path,
+):
+    """`agent_from_sweep` names where the agents come from, `from_sweep` the rest (new
+    agents judged with the detectors they are compared under); its absence is named."""
+    detectors, agents = tmp_path / "detectors", tmp_path / "agents"
+    finished_stage(detectors, 0, "agent", AGENT, "agent.pt")
+    finished_stage(detectors, 0, "detector", PROJECT_ROOT / "results" / "detector-field.pt",
+                   "detector.pt")  # fmt: skip
+    finished_stage(agents, 0, "agent", AGENT, "agent.pt")
+    spec = {"name": "mixed", "stages": ["evaluate"], "grid": {"seed": [0]},
+            "params": {"evaluate": {"from_sweep": str(detectors), "agent_from_sweep": str(agents),
+                                    "protocol": "random", "n": 1, "reality": "default"}},
+            "max_retries": 0}  # fmt: skip
+    summary = run_in_process(tmp_path, spec)
+    assert summary["finished"] == 1, summary["per_task"]
+    record = json.loads((Path(summary["per_task"][0]["dir"]) / "summary.json").read_text())
+    assert Path(record["agent"]).parts[-5] == "agents"  # …/agents/points/seed=0-…/agent/agent.pt
+    assert Path(record["setup"]["detector"]).parts[-5] == "detectors"
+    spec["params"]["evaluate"]["agent_from_sweep"] = str(tmp_path / "nowhere")
+    broken = run_in_process(tmp_path, spec, "out2")
+    assert "agent_from_sweep" in json.dumps(broken["per_task"]) and broken["finished"] == 0

@@ -14,7 +14,9 @@ from mowerlib.sweep.task import point_id
 
 __all__ = ["SweepSpec", "load_spec", "stage_params", "point_id", "PATH_PARAMS"]
 
-PATH_PARAMS = ("agent", "detector", "from_sweep")  # stage arguments that name a path
+# stage arguments that name a path; `<stage>_from_sweep` takes that one stage's file from
+# another sweep than `from_sweep` (e.g. new agents beside the detectors they are judged with)
+PATH_PARAMS = ("agent", "detector", "from_sweep", "agent_from_sweep", "detector_from_sweep")
 
 
 @dataclass(frozen=True)

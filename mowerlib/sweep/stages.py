@@ -109,15 +109,17 @@ def _upstream_file(inputs: Mapping, stage: str) -> str | None:
 def _input_file(inputs: Mapping, stage: str, params: Mapping, point: Mapping) -> str | None:
     """The file `stage` (agent, detector) supplies to this point: its upstream stage's,
     `params.<stage>`, or the finished `stage` of the point with the same seed in the sweep
-    folder `params.from_sweep` (the same agents and detectors, not made again)."""
+    folder `params.<stage>_from_sweep`, else `params.from_sweep` (the same agents and
+    detectors, not made again)."""
     found = _upstream_file(inputs, stage) or params.get(stage)
-    if found is not None or not params.get("from_sweep"):
+    key = f"{stage}_from_sweep" if params.get(f"{stage}_from_sweep") else "from_sweep"
+    if found is not None or not params.get(key):
         return found
     seed = _seed(point, params)
-    folder = Path(params["from_sweep"]) / "points" / point_id({"seed": seed}) / stage
+    folder = Path(params[key]) / "points" / point_id({"seed": seed}) / stage
     record = finished_record(folder)
     if record is None:
-        raise ValueError(f"from_sweep {params['from_sweep']} has no finished {stage} stage "
+        raise ValueError(f"{key} {params[key]} has no finished {stage} stage "
                          f"for seed {seed} ({folder}); run that sweep first")  # fmt: skip
     return str(folder / record["figures"][stage])
 

@@ -4,6 +4,7 @@ and on the committed records whose decisions the docstrings cite."""
 import importlib.util
 import json
 
+import numpy as np
 import pytest
 
 from mowerlib.results import PROJECT_ROOT
@@ -45,6 +46,8 @@ def test_the_rule_needs_the_same_five_agent_seeds_and_known_families():
     (["agent_defaults_perturbed_five.json", "agent_defaults_no_lr_decay_five.json"],
      "default", "perturbed readings"),
     (["phase_thresholds_five.json"], "default", "every phase to budget"),
+    (["observation_commands_dynamics.json"], "paper sim", "commands"),
+    (["observation_commands.json"], "paper sim", "commands"),
 ])
 def test_the_committed_five_seed_records_keep_the_defaults(records, default, variant):
     rows = [r for name in records
@@ -52,6 +55,17 @@ def test_the_committed_five_seed_records_keep_the_defaults(records, default, var
     verdict = decide.decide(rows, default, variant)
     assert not verdict["replaces_default"]
     assert verdict["figures"][default]["default"]["success_rate"] == 1.0
+
+
+def test_the_command_aware_agents_dock_every_plain_loop_start_the_default_ones_do_not():
+    """What the command-aware agents were built for, reported beside the verdict (RECORDS.md):
+    through the paper's plain loop every agent seed docks every start, in both worlds."""
+    for name in ("observation_commands.json", "observation_commands_dynamics.json"):
+        rows = json.loads((PROJECT_ROOT / "results" / "tuning" / name).read_text())["rows"]
+        plain = {(r["family"], r["agent_seed"]): r["success_rate"]
+                 for r in rows if r["loop"] == "plain"}  # fmt: skip
+        assert [plain["commands", seed] for seed in range(5)] == [1.0] * 5
+        assert np.mean([plain["paper sim", seed] for seed in range(5)]) < 0.85
 
 
 def _loop_record(values: dict, agents=5, seeds=(11, 12, 13)):

@@ -287,7 +287,46 @@ def test_an_implausible_reading_is_rejected_and_held():
     assert loop.rejected == 2 and d.missed == 0
 
 
-# ---------------------------------------------------------------------- the stages one by one
+def test_a_wrong_first_reading_does_not_lock_out_the_right_ones():
+    """At dusk a false detection taken as the first reading became the gate's reference, and
+    every correct reading after it jumped too far: refused until the markers counted as
+    lost. Three consistent readings the jump gate refused now replace the reference
+    (`gate_reacquire_frames`); with 0 the old behaviour stops the mower."""
+    geometry = Geometry()
+    false = geometry.marker_centers(np.array([0.0, 0.9, 0.0]))[0]  # a mower at the station
+    truth = [geometry.marker_centers(np.array([0.1, -0.15 + 0.02 * k, 0.05]))[0]
+             for k in range(5)]
+    loop = p_loop()
+    loop.step(readings=false)
+    decisions = [loop.step(readings=r) for r in truth]
+    assert [d.missed for d in decisions] == [2, 2, 0, 0, 0] and not any(d.stop for d in decisions)
+    assert loop.gate.reacquired == 1 and loop.rejected == 2
+    np.testing.assert_allclose(decisions[2].observed_pose, [0.1, -0.11, 0.05], atol=1e-9)
+    never = p_loop(gate_reacquire_frames=0)
+    never.step(readings=false)
+    stopped = [never.step(readings=r) for r in truth[:3]]
+    assert stopped[-1].stop and stopped[-1].reason == "markers_lost"
+    with pytest.raises(ValueError, match="gate_reacquire_frames must be an integer ≥ 0"):
+        ControlConfig(gate_reacquire_frames=-1)
+
+
+def test_inconsistent_refused_readings_never_replace_the_reference():
+    """Readings refused for their jump that also disagree with each other (a detector
+    jumping between false hits) keep the reference; so does the first reading's residual."""
+    geometry = Geometry()
+    gate = ReadingGate(geometry, ControlConfig())
+    reference = np.array([0.0, 0.3, 0.0])
+    for k in range(6):
+        far = geometry.marker_centers(np.array([0.2 * (-1) ** k, 0.7, 0.0]))[0]  # ±20 cm
+        assert not gate.check(far, reference)[0]
+    assert gate.reacquired == 0 and gate.rejected == 6
+    loop = p_loop()
+    bad_first = geometry.marker_centers(np.array([0.0, 0.3, 0.0]))[0] + [0, 0, 0, 0.1]
+    waiting = loop.step(readings=bad_first)  # 6 px off any rigid mower: not taken as the first
+    assert waiting.reason == "waiting_for_markers" and loop.rejected == 1
+
+
+# ---------------------------------------------------------------------- the stages one by one# ---------------------------------------------------------------------- the stages one by one
 def test_gate_rejects_a_reading_no_rigid_mower_explains_and_can_be_switched_off():
     geometry = Geometry()
     good = geometry.marker_centers(np.array([0.0, 0.3, 0.0]))[0]

@@ -53,8 +53,16 @@ class ControlConfig:
     gate_turn_deg: float = 15.0  # deg: ... or turns further than this in one frame (0: off)
     # both several times a frame's motion (4 cm, 7°); off gave the same trials,
     # results/tuning/gate_jump_m_agents.json, results/tuning/gate_turn_deg_agents.json
+    gate_reacquire_frames: int = 3  # this many readings in a row that the jump or turn gate
+    # refused, each explained by a rigid mower and each within the gates of the one before,
+    # replace the reference: it was the wrong one (a false detection taken first, at dusk),
+    # not they. 0: never. Not tuned: the loss limit (max_missed_in_row), so a wrong reference
+    # cannot turn correct readings into a loss of the markers
 
     def __post_init__(self) -> None:
+        if not isinstance(self.gate_reacquire_frames, int) or self.gate_reacquire_frames < 0:
+            raise ValueError(f"gate_reacquire_frames must be an integer ≥ 0 (0: never), got "
+                             f"{self.gate_reacquire_frames!r}")  # fmt: skip
         if self.stop_rule not in STOP_RULES:
             raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {self.stop_rule!r}")
         if self.slow_zone_mode not in SLOW_ZONE_MODES:

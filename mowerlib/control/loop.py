@@ -153,10 +153,12 @@ class ControlLoop:
         missing = ~np.isfinite(raw)
         if missing.any():
             return missing, None
-        if not (self.gate.enabled and np.isfinite(self.misses.last).all()):
+        if not self.gate.enabled:
             pose = self.gate.pose_of(raw)  # None: no pose explains it, a miss
             return (missing, pose) if pose is not None else (~missing, None)
-        passed, pose = self.gate.check(raw, self.last_pose)
+        # the first reading of a run too is checked (its residual: there is no reference yet)
+        reference = self.last_pose if np.isfinite(self.misses.last).all() else None
+        passed, pose = self.gate.check(raw, reference)
         return (missing, pose) if passed else (np.ones(READING_SIZE, dtype=bool), None)
 
     def _policy_readings(self, held: np.ndarray, pose, rest) -> np.ndarray:

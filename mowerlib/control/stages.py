@@ -53,6 +53,9 @@ class ReadingGate:
         self.pixel_scale = np.array([gcfg.image_width, gcfg.image_height] * 2) / 2
         self.rejected = 0
         self.unposed = 0  # complete readings with no finite pose, refused even with the gate off
+        self.reacquired = 0  # times a run of consistent refused readings replaced the reference
+        self._candidate: np.ndarray | None = None  # the last reading refused on its jump/turn
+        self._chain = 0  # consistent such readings in a row
 
     def pose_of(self, raw: np.ndarray) -> np.ndarray | None:
         """The pose estimate (3,) of a complete reading, None (counted) when it is not finite."""
@@ -68,20 +71,40 @@ class ReadingGate:
         return cfg.gate_residual_px > 0 or cfg.gate_jump_m > 0 or cfg.gate_turn_deg > 0
 
     def check(self, raw: np.ndarray, last_pose: np.ndarray | None) -> tuple[bool, np.ndarray]:
-        """(whether `raw` (4,) passes, its pose estimate (3,)) for a complete reading."""
+        """(whether `raw` (4,) passes, its pose estimate (3,)) for a complete reading;
+        `last_pose` None (the first reading of a run): the residual alone decides. A run of
+        `gate_reacquire_frames` readings refused only for their jump or turn, consistent with
+        each other, passes at its last: the reference was wrong."""
         cfg = self.config
         pose = self.pose_of(raw)
         if pose is None:
+            self._candidate, self._chain = None, 0
             return False, np.full(3, np.nan)
         residual = np.abs((self.geometry.marker_centers(pose)[0] - raw) * self.pixel_scale).max()
-        implausible = cfg.gate_residual_px > 0 and residual > cfg.gate_residual_px
-        if last_pose is not None:
-            jump = np.hypot(*(pose[:2] - last_pose[:2]))
-            turn = math.degrees(abs(pose[2] - last_pose[2]))
-            implausible |= cfg.gate_jump_m > 0 and jump > cfg.gate_jump_m
-            implausible |= cfg.gate_turn_deg > 0 and turn > cfg.gate_turn_deg
-        self.rejected += bool(implausible)
-        return not implausible, pose
+        if cfg.gate_residual_px > 0 and residual > cfg.gate_residual_px:
+            self.rejected += 1
+            self._candidate, self._chain = None, 0
+            return False, pose
+        if last_pose is None or not self._moved_too_far(pose, last_pose):
+            self._candidate, self._chain = None, 0
+            return True, pose
+        consistent = self._candidate is not None and not self._moved_too_far(pose, self._candidate)
+        self._chain = self._chain + 1 if consistent else 1
+        self._candidate = pose
+        if cfg.gate_reacquire_frames and self._chain >= cfg.gate_reacquire_frames:
+            self.reacquired += 1
+            self._candidate, self._chain = None, 0
+            return True, pose
+        self.rejected += 1
+        return False, pose
+
+    def _moved_too_far(self, pose: np.ndarray, reference: np.ndarray) -> bool:
+        """Whether `pose` jumps or turns further from `reference` than the gates allow."""
+        cfg = self.config
+        jump = np.hypot(*(pose[:2] - reference[:2]))
+        turn = math.degrees(abs(pose[2] - reference[2]))
+        return bool((cfg.gate_jump_m > 0 and jump > cfg.gate_jump_m)
+                    or (cfg.gate_turn_deg > 0 and turn > cfg.gate_turn_deg))  # fmt: skip
 
 
 class MissingMarkers:

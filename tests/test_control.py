@@ -326,7 +326,7 @@ def test_inconsistent_refused_readings_never_replace_the_reference():
     assert waiting.reason == "waiting_for_markers" and loop.rejected == 1
 
 
-# ---------------------------------------------------------------------- the stages one by one# ---------------------------------------------------------------------- the stages one by one
+# ---------------------------------------------------------------------- the stages one by one
 def test_gate_rejects_a_reading_no_rigid_mower_explains_and_can_be_switched_off():
     geometry = Geometry()
     good = geometry.marker_centers(np.array([0.0, 0.3, 0.0]))[0]

@@ -333,10 +333,8 @@ class Geometry:
         (exact for a point marker), then refines by Gauss–Newton over the bounding-box-center
         model, so noise-free readings are recovered to numerical precision and noisy ones in
         the least-squares sense. Rows with non-finite readings give NaN, and so do rows no
-        pose explains (e.g. the front marker seen below the rear one, or the two far apart:
-        the iteration leaves the poses the camera can see; about one in ten of uniformly
-        random readings), without a floating-point warning: NaN is the answer, not an
-        accident.
+        pose explains (e.g. the front marker below the rear one; one in ten uniformly random
+        readings), without a floating-point warning: NaN is the answer, not an accident.
         """
         z = np.atleast_2d(np.asarray(readings, dtype=float))
         if z.shape[-1] != 4:
@@ -353,8 +351,7 @@ class Geometry:
         return pose
 
     def _refine(self, zf, pose, eps, iterations: int, tol: float) -> np.ndarray:
-        """Gauss–Newton steps of `estimate_pose` from `pose`, on finite readings `zf`."""
-        for _ in range(iterations):
+        for _ in range(iterations):  # Gauss–Newton from `pose` on finite readings `zf`
             pred = self.marker_centers(pose)  # (N, 4)
             resid = zf - pred
             jac = np.empty((len(pose), 4, 3))

@@ -68,14 +68,10 @@ class CurriculumConfig:
     on plants from the ranges 94 % docked, MAE θ 2.78° against 100 %, 0.75°, five agent
     seeds, results/tuning/train_dynamics.json"""
     observation_commands: int = 0
-    """the last k commands sent beside the three readings in the observation (each
-    (v / max|v|, ω / max|ω|), zeros at an episode's start; `mowerlib.core.task`): with a
-    command latency (`train_reality`) the command in flight is part of the state, which three
-    readings do not show. 0: the paper's observation. Stays 0 (with `train_reality` None) by
-    its rule: with `train_reality` default and 1 command, on plants with drive dynamics
-    99.93 % docked, MAE X 0.51 cm, MAE θ 0.89° against 100 %, 0.44 cm, 0.76° through the
-    default loop — though through the paper's plain loop 100 % against 78 %:
-    results/tuning/observation_commands_dynamics.json, results/tuning/observation_commands.json"""
+    """the last k commands sent beside the three readings (`mowerlib.core.task`): with a
+    latency in training (`train_reality`) the command in flight is part of the state. 0 (the
+    paper's) by its rule: through the default loop 99.93 % docked, MAE θ 0.89° against 100 %,
+    0.76° (plain loop: 100 % against 78 %), results/tuning/observation_commands_dynamics.json"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05

@@ -172,3 +172,18 @@ def test_a_short_curriculum_trains_a_command_aware_agent(tmp_path):
     assert result.curriculum.updates > 0 and result.curriculum.selected is not None
     assert agent.network.obs_mean[12:].abs().sum() == 0  # the commands are not shifted ...
     assert (agent.network.obs_scale[12:] == 1).all()  # ... nor scaled: already in [−1, 1]
+
+
+def test_a_command_aware_agent_runs_in_mujoco_as_its_act_function(tmp_path):
+    """The MuJoCo runner gets an agent as its bound `act` (the rule its records were made
+    with); the loop must still give it the commands (it was given 12 numbers: a ValueError
+    in every MuJoCo trial of the first transfer run of these agents)."""
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    pytest.importorskip("mujoco")
+    from mowerlib.evaluate import run
+
+    path = _policy(1).save(tmp_path / "agent.pt")
+    summary = run("random", "mujoco", str(path), n_trials=1, seed=3, workers=1).summary
+    assert summary["n_trials"] == 1 and summary["agent"] == str(path)

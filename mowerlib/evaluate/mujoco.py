@@ -31,7 +31,7 @@ from mowerlib.control import ControlConfig, ControlLoop, run_closed_loop
 from mowerlib.control.loop import drive_together
 from mowerlib.evaluate.metrics import TrialResult
 from mowerlib.evaluate.pool import run_in_workers, worker_count
-from mowerlib.evaluate.setup import LoopSetup, installed_camera, lockstep_rig
+from mowerlib.evaluate.setup import LoopSetup, installed_camera, lockstep_rig, policy_commands
 from mowerlib.reality import load_reality, placed_start
 from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig, check_control_period
@@ -77,10 +77,12 @@ def mujoco_setup(
 
 
 class _PolicyFunction:
-    """A bare policy function (observation → action index) as the loop's policy object."""
+    """A bare policy function (observation → action index) as the loop's policy object; a
+    bound `Policy.act` keeps its policy's `observation_commands` (the loop builds them)."""
 
     def __init__(self, fn) -> None:
         self.act = fn
+        self.observation_commands = policy_commands(fn)
 
 
 def run_mujoco(

@@ -42,6 +42,7 @@ from mowerlib.evaluate.setup import (
     installed_camera,
     lockstep_rig,
     loop_sensor,
+    policy_commands,
     trial_dynamics,
 )
 from mowerlib.reality import SimulatedMower, placed_start
@@ -53,13 +54,6 @@ PolicyFn = Callable[[np.ndarray], "int | np.ndarray"]
 Runner = Callable[..., list[TrialResult]]
 _END_NAMES = {EndKind.DOCKED: "docked", EndKind.FAILED: "failed"}
 _LOOP_ENDS = {"observed_y": "docked", "markers_lost": "failed", "max_steps": "time_limit"}
-
-
-def _commands_of(policy_fn) -> int:
-    """The commands beside the readings the policy takes (`Policy.observation_commands`; a
-    bound method's object's), 0 for the paper's observation."""
-    owner = getattr(policy_fn, "__self__", policy_fn)
-    return int(getattr(owner, "observation_commands", 0))
 
 
 def _no_setup(name: str, setup: LoopSetup | None) -> None:
@@ -77,7 +71,7 @@ def _run_vector(
     _no_setup("vector", setup)
     n = len(trials)
     venv = MowerDockingVectorEnv(num_envs=n, max_episode_steps=max_steps, config=docking,
-                                 observation_commands=_commands_of(policy_fn))  # fmt: skip
+                                 observation_commands=policy_commands(policy_fn))  # fmt: skip
     poses = [(t.start_x_m, t.start_y_m, t.start_theta_deg) for t in trials]
     obs, _ = venv.reset(seed=trials[0].seed if trials else 0, options={"pose": poses})
     target_y = float(venv.geometry.target_pose[1])
@@ -113,7 +107,7 @@ def _run_single(
 
     _no_setup("single", setup)
     results = []
-    env = MowerDockingEnv(config=docking, observation_commands=_commands_of(policy_fn))
+    env = MowerDockingEnv(config=docking, observation_commands=policy_commands(policy_fn))
     target_y = float(env.geometry.target_pose[1])
     for t in trials:
         obs, info = env.reset(

@@ -18,16 +18,10 @@ P = PController(DOCKING.action_array)
 IDEAL = load_reality("ideal")
 
 
-def test_loop_with_ideal_world_and_paper_rule_equals_the_training_env_runner():
-    paper_loop = LoopSetup(reality=IDEAL, control=ControlConfig(
-        stop_rule="paper", slow_zone_m=0.0, assumed_latency_steps=0))  # fmt: skip
-    loop = run_protocol(P, "paper90", runner="loop", setup=paper_loop)
-    vector = run_protocol(P.act, "paper90", runner="vector")
-    for a, b in zip(loop, vector, strict=True):
-        assert (a.final_x_m, a.final_y_m, a.final_theta_deg) == pytest.approx(
-            (b.final_x_m, b.final_y_m, b.final_theta_deg), abs=1e-9
-        )
-        assert a.steps == b.steps and a.end == b.end == "docked"
+def test_loop_with_ideal_world_and_paper_rule_equals_the_training_env_runner(
+    loop_equals_vector_env,
+):
+    loop_equals_vector_env(P, P.act)
 
 
 def test_same_seed_gives_the_same_table_byte_for_byte(tmp_path):

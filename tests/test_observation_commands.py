@@ -11,7 +11,6 @@ from mowerlib.agent.checkpoint import CheckpointError
 from mowerlib.agent.network import QNetwork, observation_normalization
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.baselines import PController
-from mowerlib.control import ControlConfig
 from mowerlib.core import (
     command_scale,
     mirror_signs,
@@ -19,9 +18,8 @@ from mowerlib.core import (
     observation_commands_of,
     observation_size,
 )
-from mowerlib.evaluate import LoopSetup, run_protocol
+from mowerlib.evaluate import run_protocol
 from mowerlib.geometry import Geometry
-from mowerlib.reality import load_reality
 from mowerlib.sim import DockingConfig, MowerDockingEnv, MowerDockingVectorEnv
 
 DOCKING = DockingConfig()
@@ -114,17 +112,9 @@ class CommandAwareP:
         return int(a[0]) if np.ndim(obs) == 1 else a
 
 
-def test_the_loop_feeds_a_policy_the_commands_as_the_env_does():
-    paper_loop = LoopSetup(reality=load_reality("ideal"), control=ControlConfig(
-        stop_rule="paper", slow_zone_m=0.0, assumed_latency_steps=0))  # fmt: skip
+def test_the_loop_feeds_a_policy_the_commands_as_the_env_does(loop_equals_vector_env):
     policy = CommandAwareP()
-    loop = run_protocol(policy, "paper90", runner="loop", setup=paper_loop)
-    vector = run_protocol(policy.act, "paper90", runner="vector")
-    for a, b in zip(loop, vector, strict=True):
-        assert (a.final_x_m, a.final_y_m, a.final_theta_deg) == pytest.approx(
-            (b.final_x_m, b.final_y_m, b.final_theta_deg), abs=1e-9
-        )
-        assert a.steps == b.steps and a.end == b.end == "docked"
+    vector = loop_equals_vector_env(policy, policy.act)
     plain = run_protocol(PController(TABLE).act, "paper90", runner="vector")
     slower = sum(a.steps > b.steps for a, b in zip(vector, plain, strict=True))
     assert slower >= 60  # the commands changed what it did: it never drives fast twice in a row

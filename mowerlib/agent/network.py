@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from mowerlib.core.task import COMMAND_SIZE, command_scale
+from mowerlib.core.task import COMMAND_SIZE, normalized_commands
 
 __all__ = ["QNetwork", "observation_normalization", "normalized_action_table"]
 
@@ -38,8 +38,7 @@ HEAD_SIZE = 32  # paper: output of both heads
 
 def normalized_action_table(actions: np.ndarray) -> np.ndarray:
     """(A, 2) table of (v m/s, ω rad/s) → (v / max|v|, ω / max|ω|), shape (A, 2)."""
-    table = np.asarray(actions, dtype=float)
-    return table / np.array(command_scale(table))  # a table with all ω = 0 stays all 0
+    return normalized_commands(actions)  # a table with all ω = 0 stays all 0
 
 
 def observation_normalization(

@@ -27,7 +27,7 @@ from mowerlib.control.stages import (
     SlowZone,
     StopRule,
 )
-from mowerlib.core import COMMAND_SIZE, HISTORY_LENGTH, READING_SIZE, command_scale
+from mowerlib.core import COMMAND_SIZE, HISTORY_LENGTH, READING_SIZE, command_scale, policy_commands
 from mowerlib.geometry import Geometry, GeometryConfig
 
 __all__ = ["ControlLoop", "LoopOutcome", "Plant", "Sensor", "one_sensor", "run_closed_loop",
@@ -75,7 +75,7 @@ class ControlLoop:
         self.stop_rule = StopRule(self.config)
         # a policy trained with the last commands in its observation
         # (`CurriculumConfig.observation_commands`) is given the commands this loop sent
-        self.observation_commands = int(getattr(policy, "observation_commands", 0))
+        self.observation_commands = policy_commands(policy)
         self._command_scale = np.array(command_scale(self.actions))
         self.reset()
 
@@ -85,7 +85,7 @@ class ControlLoop:
         self.prediction = LatencyPrediction(self.geometry, self.config)
         self.policy_history: deque[np.ndarray] = deque(maxlen=HISTORY_LENGTH)
         k = self.observation_commands
-        self.sent: deque[np.ndarray] = deque([np.zeros(COMMAND_SIZE)] * k, maxlen=max(k, 1))
+        self.sent: deque[np.ndarray] = deque([np.zeros(COMMAND_SIZE)] * k, maxlen=k)
         self.steps = 0
         self.stopped = False
         self.last_pose: np.ndarray | None = None
@@ -174,8 +174,7 @@ class ControlLoop:
             self.policy_history.extend([readings] * HISTORY_LENGTH)
         else:
             self.policy_history.append(readings)
-        parts = list(self.policy_history) + (list(self.sent) if self.observation_commands else [])
-        return np.concatenate(parts).astype(np.float32)
+        return np.concatenate([*self.policy_history, *self.sent]).astype(np.float32)
 
     def _record(self, v: float, omega: float) -> None:
         """A command sent: for the latency prediction and the policy's command history."""

@@ -22,6 +22,8 @@ __all__ = [
     "observation_commands_of",
     "mirror_signs",
     "command_scale",
+    "normalized_commands",
+    "policy_commands",
     "newest_reading",
     "MAX_EPISODE_STEPS",
     "SUCCESS_X_M",
@@ -154,3 +156,19 @@ def command_scale(action_table) -> tuple[float, float]:
     v = max(abs(float(row[0])) for row in action_table)
     w = max(abs(float(row[1])) for row in action_table)
     return (v or 1.0, w or 1.0)
+
+
+def normalized_commands(action_table):
+    """The action table (A, 2) as the observation and the network's action head hold it:
+    each row (v / max|v|, ω / max|ω|) over the table (`command_scale`), float64."""
+    import numpy as np
+
+    table = np.asarray(action_table, dtype=float)
+    return table / np.array(command_scale(table))
+
+
+def policy_commands(policy) -> int:
+    """The commands beside the readings a policy takes (`Policy.observation_commands`; of a
+    bound method's object, e.g. `policy.act`), 0 for the paper's observation."""
+    owner = getattr(policy, "__self__", policy)
+    return int(getattr(owner, "observation_commands", 0))

@@ -29,9 +29,10 @@ from typing import Any
 
 from mowerlib.control import ControlConfig, ControlLoop, run_closed_loop
 from mowerlib.control.loop import drive_together
+from mowerlib.core import policy_commands
 from mowerlib.evaluate.metrics import TrialResult
 from mowerlib.evaluate.pool import run_in_workers, worker_count
-from mowerlib.evaluate.setup import LoopSetup, installed_camera, lockstep_rig, policy_commands
+from mowerlib.evaluate.setup import LoopSetup, installed_camera, lockstep_rig
 from mowerlib.reality import load_reality, placed_start
 from mowerlib.world.mujoco.camera import MujocoCamera, StationCamera
 from mowerlib.world.mujoco.config import MujocoWorldConfig, SceneConfig, check_control_period

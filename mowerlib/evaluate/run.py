@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig, observation_size
+from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig
 from mowerlib.evaluate.api import control_for, summarize
 from mowerlib.evaluate.metrics import TrialResult
 from mowerlib.evaluate.runners import run_protocol
@@ -60,9 +60,7 @@ def _controller(controller) -> tuple[Any, DockingConfig, str | None, dict]:
     if isinstance(controller, str | os.PathLike):
         from mowerlib.agent.checkpoint import Policy
 
-        policy = Policy.load(controller)
-        policy.check_compatible(policy.docking_config.action_array,
-                                observation_size(policy.observation_commands))  # fmt: skip
+        policy = Policy.load(controller)  # checks its table and its observation's size
         return policy, policy.docking_config, str(controller), {"agent": str(controller)}
     return controller, getattr(controller, "docking_config", DockingConfig()), None, {}
 

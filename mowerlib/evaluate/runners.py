@@ -32,7 +32,7 @@ import numpy as np
 
 from mowerlib.control import ControlLoop, run_closed_loop
 from mowerlib.control.loop import drive_together
-from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig, EndKind
+from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig, EndKind, policy_commands
 from mowerlib.evaluate.metrics import TrialResult
 from mowerlib.evaluate.pool import run_in_workers, worker_count
 from mowerlib.evaluate.protocols import Trial, protocol_trials
@@ -42,7 +42,6 @@ from mowerlib.evaluate.setup import (
     installed_camera,
     lockstep_rig,
     loop_sensor,
-    policy_commands,
     trial_dynamics,
 )
 from mowerlib.reality import SimulatedMower, placed_start

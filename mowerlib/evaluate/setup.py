@@ -19,7 +19,7 @@ from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.reality import REALITY_PRESETS, RealityConfig, mounted_camera
 
 __all__ = ["LoopSetup", "TRANSPORTS", "MOUNTING_SEED", "DYNAMICS_SEED", "loop_sensor",
-           "installed_camera", "lockstep_rig", "trial_dynamics", "policy_commands"]  # fmt: skip
+           "installed_camera", "lockstep_rig", "trial_dynamics"]  # fmt: skip
 
 TRANSPORTS = ("inproc", "mqtt")
 MOUNTING_SEED = 7  # the installed camera's error: np.random.default_rng([run_seed, 7])
@@ -69,13 +69,6 @@ class LoopSetup:
         if d is not None and self.transport != "inproc":
             raise ValueError(f"drive dynamics run in process only (the lockstep node's mower has "
                              f"none), got transport {self.transport!r}")  # fmt: skip
-
-
-def policy_commands(policy_fn) -> int:
-    """The commands beside the readings the policy takes (`Policy.observation_commands`; a
-    bound method's object's), 0 for the paper's observation."""
-    owner = getattr(policy_fn, "__self__", policy_fn)
-    return int(getattr(owner, "observation_commands", 0))
 
 
 def trial_dynamics(setup: LoopSetup, seed: int) -> DynamicsConfig | None:

@@ -18,7 +18,7 @@ from mowerlib.core import (
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
-    command_scale,
+    normalized_commands,
     observation_size,
     readings_from_boxes,
     reward_terms,
@@ -176,8 +176,7 @@ class MowerDockingEnv(CurriculumPhaseMixin, gym.Env):
         self.action_space = spaces.Discrete(len(self._actions))
         size = observation_size(observation_commands)
         self.observation_commands = int(observation_commands)
-        v_max, w_max = command_scale(self._actions)
-        self._command_numbers = tuple((v / v_max, w / w_max) for v, w in self._actions)
+        self._command_numbers = tuple(map(tuple, normalized_commands(self._actions).tolist()))
         self._commands: list[float] = []
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
 

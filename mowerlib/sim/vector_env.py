@@ -29,7 +29,7 @@ from mowerlib.core import (
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
-    command_scale,
+    normalized_commands,
     observation_size,
     readings_from_boxes,
     reward_terms,
@@ -120,10 +120,8 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         size = observation_size(observation_commands)
         self.observation_commands = int(observation_commands)
-        v_max, w_max = command_scale(table)
-        self._command_rows = np.stack([table[:, 0] / v_max, table[:, 1] / w_max]).astype(
-            np.float32
-        )  # (2, A): each action's (v, ω) as the observation holds it
+        # (2, A): each action's (v, ω) as the observation holds it
+        self._command_rows = normalized_commands(table).T.astype(np.float32)
         self.single_observation_space = spaces.Box(-1.0, 1.0, shape=(size,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 

@@ -25,7 +25,7 @@ from mowerlib.core import (  # noqa: E402
     CurriculumPhaseMixin,
     DockingConfig,
     EndKind,
-    command_scale,
+    normalized_commands,
     observation_size,
     readings_from_boxes,
     reward_terms,
@@ -149,9 +149,8 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         # the last k commands sent beside the readings, as the kinematic env's option
         size = observation_size(observation_commands)
         self.observation_commands = int(observation_commands)
-        v_max, w_max = command_scale(self.config.actions)
-        self._command_scale = (v_max, w_max)
-        self.commands: deque[tuple] = deque(maxlen=max(self.observation_commands, 1))
+        self._command_numbers = normalized_commands(self.config.actions)  # (A, 2)
+        self.commands: deque[np.ndarray] = deque(maxlen=self.observation_commands)
         observation_space = spaces.Box(-1.0, 1.0, (size,), np.float32)
         super().__init__(str(path), self.world.substeps, observation_space, render_mode,
                          width=g.image_width, height=g.image_height,
@@ -216,8 +215,7 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         reward, terms = reward_terms(reading, end_kind, self._phase_params, self.target_v,
                                      self.config.reward, SCALAR)  # fmt: skip
         self.history.append(reading)
-        if self.observation_commands:
-            self.commands.append((v / self._command_scale[0], omega / self._command_scale[1]))
+        self.commands.append(self._command_numbers[int(action)])  # none kept when k = 0
         info = {
             "pose": np.array((x, y, theta)),
             "readings": np.array(reading),
@@ -253,8 +251,7 @@ class MowerDockingMujocoEnv(CurriculumPhaseMixin, MujocoEnv):
         return reading, bool(in_view)
 
     def _observation(self) -> np.ndarray:
-        parts = [*self.history, *self.commands] if self.observation_commands else self.history
-        return np.concatenate(parts).astype(np.float32)
+        return np.concatenate([*self.history, *self.commands]).astype(np.float32)
 
     def close(self) -> None:
         super().close()

@@ -42,3 +42,54 @@ def test_another_generator_state_or_style_draws_a_new_scene():
     plain, _ = _frame(renderer, POSES[0], 3)
     fresh = FieldRenderer(GeometryConfig(), renderer.style, seed=3)
     np.testing.assert_array_equal(plain.image, _frame(fresh, POSES[0], 3)[0].image)
+
+
+def test_a_reused_scene_develops_only_what_the_mower_changed_and_gives_the_whole_frame(
+    monkeypatch,
+):
+    """The partial path (only the mower's part of the frame lit, blurred, noised and
+    compressed again) against every frame developed whole: the same bytes, over scenes with
+    both blurs (one wide), dusk, an occluder, and a mower near, far, at the frame's edges and
+    out of it."""
+    import mowerlib.sim.field as field
+
+    blurs = []
+    draw = field.draw_optics
+
+    def spy(*args, **kwargs):
+        optics = draw(*args, **kwargs)
+        blurs.append("motion" if optics.kernel is not None else "gauss")
+        return optics
+
+    monkeypatch.setattr(field, "draw_optics", spy)
+    rng = np.random.default_rng(5)
+    poses = [(0.0, -0.45, 0.0), (0.0, -3.8, 0.3), (0.75, -1.0, 1.2), (-0.8, -0.7, -2.5),
+             (3.0, -1.0, 0.0), (0.1, -1.5, 3.1)]  # fmt: skip
+    poses += [(rng.uniform(-1.2, 1.2), rng.uniform(-3.5, -0.4), rng.uniform(-3, 3))
+              for _ in range(3)]  # fmt: skip
+    dusk = dataclasses.replace(STYLE, daylight=LIGHTS["dusk"], motion_blur_probability=0.6,
+                               occlusion_probability=0.5)  # fmt: skip
+    styles = [STYLE, dusk, dataclasses.replace(STYLE, blur_sigma_px=(1.5, 2.5))]  # a wide blur
+    frames = 0
+    for style in styles:
+        for seed in range(4):
+            fast = FieldRenderer(GeometryConfig(), style, seed=seed)
+            whole = FieldRenderer(GeometryConfig(), style, seed=seed)
+            whole.partial_updates = False
+            for pose in poses:
+                a, after_a = _frame(fast, pose, seed)
+                b, after_b = _frame(whole, pose, seed)
+                np.testing.assert_array_equal(a.image, b.image, err_msg=f"{seed} {pose}")
+                np.testing.assert_array_equal(a.present, b.present)
+                assert after_a == after_b
+                frames += 1
+    assert frames == 108 and {"motion", "gauss"} <= set(blurs)
+
+
+def test_grow_snaps_and_clips_a_box():
+    from mowerlib.sim.optics import grow
+
+    assert grow((20, 40, 50, 70), 4, (180, 320)) == (16, 44, 46, 74)
+    assert grow((20, 40, 50, 70), 0, (180, 320), snap=16) == (16, 48, 48, 80)
+    assert grow((170, 180, 300, 320), 16, (180, 320), snap=16) == (144, 180, 272, 320)
+    assert grow((0, 5, 0, 5), 8, (180, 320)) == (0, 13, 0, 13)

@@ -34,14 +34,17 @@ import numpy as np
 
 from mowerlib.geometry import Geometry, GeometryConfig
 from mowerlib.sim.daylight import WHOLE_DAY, DaylightConfig, draw_light
+from mowerlib.sim.ground import TEXTURE_SCALE_PX_PER_M, make_ground_texture
+from mowerlib.sim.optics import develop, develop_box, draw_optics, jpeg, jpeg_box
 from mowerlib.sim.palette import BODY_COLOURS, DISTRACTOR_COLOURS, random_colour
 from mowerlib.sim.projection import ground_homography, mower_to_world, project_world
 
 __all__ = ["FieldRenderer", "FieldStyleConfig", "RenderedFrame", "make_ground_texture"]
 
 _SHIFT = 4  # cv2 fixed-point bits (1/16 px)
-_TEXTURE_SCALE_PX_PER_M = 100  # ground-texture resolution: 1 cm per texel
-_TEXTURE_EXTENT_M = (8.0, 9.0)  # (X span, Y span) of the texture patch on the ground
+# a crop around the soft shadow that blurs it as the whole frame does: the blur (σ 3 px) reads
+# and spreads 12 px, so twice that and the anti-aliased edge
+_SHADOW_CROP_PX = 28
 
 
 @dataclass(frozen=True)
@@ -73,68 +76,6 @@ class RenderedFrame:
     geometry: Geometry  # the (jittered) geometry the frame was drawn with
 
 
-def _octave_noise(
-    rng: np.random.Generator, shape: tuple[int, int], octaves: list[int]
-) -> np.ndarray:
-    """Sum of upsampled white noise at several coarse resolutions, normalized to [-1, 1]."""
-    h, w = shape
-    out = np.zeros(shape, np.float32)
-    for cells, weight in zip(octaves, np.linspace(1.0, 0.35, len(octaves)), strict=True):
-        small = rng.standard_normal((max(2, h // cells), max(2, w // cells))).astype(np.float32)
-        out += weight * cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
-    out -= out.mean()
-    return out / (np.abs(out).max() + 1e-6)
-
-
-def make_ground_texture(rng: np.random.Generator) -> np.ndarray:
-    """One procedural ground texture (RGB uint8) of 1 cm texels on the ground plane."""
-    h = int(_TEXTURE_EXTENT_M[1] * _TEXTURE_SCALE_PX_PER_M)
-    w = int(_TEXTURE_EXTENT_M[0] * _TEXTURE_SCALE_PX_PER_M)
-    kind = rng.choice(["grass", "grass", "grass", "patchy", "gravel", "paving"])
-    if kind in ("grass", "patchy"):
-        hue = rng.uniform(28, 52)  # OpenCV hue (0–180): yellow-green to green
-        sat = rng.uniform(90, 220)
-        val = rng.uniform(70, 180)
-    elif kind == "gravel":
-        hue, sat, val = rng.uniform(10, 30), rng.uniform(10, 60), rng.uniform(100, 190)
-    else:
-        hue, sat, val = rng.uniform(0, 30), rng.uniform(0, 70), rng.uniform(90, 200)
-    hsv = np.empty((h, w, 3), np.float32)
-    hsv[..., 0] = hue + 4 * _octave_noise(rng, (h, w), [200, 50])
-    hsv[..., 1] = sat * (1 + 0.25 * _octave_noise(rng, (h, w), [150, 40]))
-    hsv[..., 2] = val * (1 + rng.uniform(0.15, 0.4) * _octave_noise(rng, (h, w), [300, 60, 12, 3]))
-    image = cv2.cvtColor(np.clip(hsv, 0, [180, 255, 255]).astype(np.uint8), cv2.COLOR_HSV2RGB)
-    if kind in ("grass", "patchy"):  # blades: short strokes, darker and lighter than the base
-        n_blades = int(rng.uniform(2000, 9000))
-        base = cv2.cvtColor(np.uint8([[[hue, sat, val]]]), cv2.COLOR_HSV2RGB)[0, 0].astype(int)
-        xy = rng.uniform([0, 0], [w, h], size=(n_blades, 2))
-        angle = rng.normal(rng.uniform(0, np.pi), 0.6, n_blades)
-        length = rng.uniform(3, 14, n_blades)
-        shade = rng.uniform(0.55, 1.45, n_blades)
-        for (x0, y0), a, ln, sh in zip(xy, angle, length, shade, strict=True):
-            color = tuple(int(c) for c in np.clip(base * sh, 0, 255))
-            x1, y1 = x0 + ln * math.cos(a), y0 + ln * math.sin(a)
-            cv2.line(image, (int(x0), int(y0)), (int(x1), int(y1)), color, 1, cv2.LINE_AA)
-    if kind == "patchy":  # bare dirt patches
-        for _ in range(int(rng.integers(3, 12))):
-            center = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
-            axes = (int(rng.uniform(20, 120)), int(rng.uniform(15, 80)))
-            color = tuple(int(c) for c in rng.uniform([90, 65, 40], [150, 115, 80]))
-            cv2.ellipse(image, center, axes, rng.uniform(0, 180), 0, 360, color, -1, cv2.LINE_AA)
-    if kind == "gravel":
-        for _ in range(int(rng.uniform(3000, 8000))):
-            c = (int(rng.uniform(0, w)), int(rng.uniform(0, h)))
-            grey = int(rng.uniform(60, 230))
-            cv2.circle(image, c, int(rng.integers(1, 4)), (grey, grey, int(grey * 0.95)), -1)
-    if kind == "paving":
-        step = int(rng.uniform(30, 60))
-        for x in range(0, w, step):
-            cv2.line(image, (x, 0), (x, h), (60, 60, 60), 2)
-        for y in range(0, h, step):
-            cv2.line(image, (0, y), (w, y), (60, 60, 60), 2)
-    return cv2.GaussianBlur(image, (0, 0), 0.7)
-
-
 class FieldRenderer:
     """Draws field-style frames; one renderer holds a bank of ground textures.
 
@@ -152,6 +93,12 @@ class FieldRenderer:
         self.style = style or FieldStyleConfig()
         rng = np.random.default_rng(seed)
         self.textures = [make_ground_texture(rng) for _ in range(self.style.n_textures)]
+        # a scene drawn again (the same generator state: a trial's camera) develops only the
+        # part of the frame the mower changed; False develops every frame whole (the same
+        # bytes, slower: what tests/test_field_render_cache.py compares against)
+        self.partial_updates = True
+        self._drawn: list | None = None  # boxes drawn on, while tracking a frame's changes
+        self._noise_memo: dict = {}
         self.width = self.geometry_config.image_width
         self.height = self.geometry_config.image_height
 
@@ -177,7 +124,7 @@ class FieldRenderer:
         # texel (i, j) ↔ ground point: rotate by a random angle about a random center
         angle = rng.uniform(0, 2 * np.pi)
         ca, sa = math.cos(angle), math.sin(angle)
-        scale = _TEXTURE_SCALE_PX_PER_M * rng.uniform(0.8, 1.25)
+        scale = TEXTURE_SCALE_PX_PER_M * rng.uniform(0.8, 1.25)
         cx, cy = tw / 2 + rng.uniform(-50, 50), th / 2 + rng.uniform(-50, 50)
         ground_to_texel = np.array([
             [scale * ca, -scale * sa, cx],
@@ -193,10 +140,31 @@ class FieldRenderer:
         jitter = rng.uniform(0.85, 1.15, 3)
         return np.clip(image.astype(np.float32) * jitter, 0, 255)
 
-    def _fill(self, image: np.ndarray, uv: np.ndarray, color, shift: int = _SHIFT) -> None:
+    def _fill(self, image: np.ndarray, uv: np.ndarray, color, shift: int = _SHIFT,
+              origin: tuple[int, int] = (0, 0)) -> None:  # fmt: skip
+        """Fill the polygon `uv` (normalized image coordinates) on `image`, whose top-left
+        pixel is the frame's `origin` (x, y): a crop of the frame draws what the frame would."""
         px = (uv + 1.0) * np.array([self.width, self.height]) / 2 - 0.5
-        pts = np.round(px * (1 << shift)).astype(np.int32)
+        pts = np.round(px * (1 << shift)).astype(np.int32) - (np.array(origin) << shift)
         cv2.fillPoly(image, [pts], color, lineType=cv2.LINE_AA, shift=shift)
+        self._touch(px)
+
+    def _touch(self, px: np.ndarray, margin: int = 2) -> tuple[int, int, int, int]:
+        """The box (y0, y1, x0, x1, clipped to the frame) of the pixels `px` (x, y) and
+        `margin` px around them; noted as drawn on when tracking a frame's changes."""
+        lo, hi = np.floor(px.min(axis=0)).astype(int), np.ceil(px.max(axis=0)).astype(int)
+        box = (max(0, int(lo[1]) - margin), min(self.height, int(hi[1]) + 1 + margin),
+               max(0, int(lo[0]) - margin), min(self.width, int(hi[0]) + 1 + margin))  # fmt: skip
+        if self._drawn is not None and box[0] < box[1] and box[2] < box[3]:
+            self._drawn.append(box)
+        return box
+
+    def _changed_box(self) -> tuple[int, int, int, int] | None:
+        """The box (y0, y1, x0, x1) around every pixel drawn since tracking began, or None."""
+        if not self._drawn:
+            return None
+        b = np.array(self._drawn)
+        return int(b[:, 0].min()), int(b[:, 1].max()), int(b[:, 2].min()), int(b[:, 3].max())
 
     def _distractors(self, image: np.ndarray, rng: np.random.Generator) -> None:
         lo, hi = self.style.n_distractors
@@ -236,10 +204,16 @@ class FieldRenderer:
             ]
         )
         shadow_uv, _ = project_world(geometry, mower_to_world(pose, shadow_local))
-        mask = np.zeros(image.shape[:2], np.float32)
-        self._fill(mask, shadow_uv, 1.0)
-        mask = cv2.GaussianBlur(mask, (0, 0), 3.0)
-        image *= (1 - rng.uniform(0.3, 0.6) * mask)[..., None]
+        darkness = rng.uniform(0.3, 0.6)
+        y0, y1, x0, x1 = 0, self.height, 0, self.width
+        if self._drawn is not None:  # tracking changes: blur and darken around the shadow only
+            px = (shadow_uv + 1.0) * np.array([self.width, self.height]) / 2 - 0.5
+            y0, y1, x0, x1 = self._touch(px, margin=_SHADOW_CROP_PX)
+        if y0 < y1 and x0 < x1:
+            mask = np.zeros((y1 - y0, x1 - x0), np.float32)
+            self._fill(mask, shadow_uv, 1.0, origin=(x0, y0))
+            mask = cv2.GaussianBlur(mask, (0, 0), 3.0)
+            image[y0:y1, x0:x1] *= (1 - darkness * mask)[..., None]
         # body: sides (far ones first), then the top
         corners = [(front, half), (front, -half), (rear, -half), (rear, half)]
         low = 0.06
@@ -329,13 +303,31 @@ class FieldRenderer:
         color = rng.uniform([20, 60, 10], [90, 140, 60])
         cv2.fillPoly(image, [np.round(pts * 16).astype(np.int32)], tuple(float(c) for c in color),
                      cv2.LINE_AA, _SHIFT)  # fmt: skip
+        self._touch(pts)
+
+    def _develop_changes(self, image, light, optics, key) -> np.ndarray:
+        """The frame `jpeg(develop(image))` of a reused scene from the scene's own frame
+        (without the mower, developed with the same optics: kept per `key`) and the part of
+        `image` the mower changed (`self._drawn`), bit for bit (`mowerlib.sim.optics`)."""
+        if getattr(self, "_background", (None,))[0] != key:
+            sensor = develop(self._scene[2], light, optics)
+            self._background = (key, sensor, jpeg(sensor, optics.quality))
+        _, sensor, decoded = self._background
+        box = self._changed_box()
+        if box is None:  # nothing of the mower in view
+            return decoded.copy()
+        (y0, y1, x0, x1), pixels = develop_box(image, light, optics, box)
+        sensor = sensor.copy()
+        sensor[y0:y1, x0:x1] = pixels
+        return jpeg_box(sensor, decoded, optics.quality, (y0, y1, x0, x1))
 
     # ------------------------------------------------------------------ one frame
     def render(self, pose, rng: np.random.Generator) -> RenderedFrame:
         s = self.style
         pose = np.asarray(pose, dtype=float).reshape(3)
         key = (rng.bit_generator.state, s)  # the same generator state: the same scene (a trial's)
-        if getattr(self, "_scene", (None,))[0] == key:  # ground to distractors don't see the pose
+        reused = getattr(self, "_scene", (None,))[0] == key
+        if reused:  # ground to distractors don't see the pose
             geometry, image, light, rng.bit_generator.state = self._scene[1:]
             image = image.copy()
         else:
@@ -352,6 +344,8 @@ class FieldRenderer:
                 image *= (1 - light.shadow_strength * rng.uniform(0.25, 0.55) * mask)[..., None]
             self._distractors(image, rng)
             self._scene = (key, geometry, image.copy(), light, rng.bit_generator.state)
+        # a scene seen before: note what the mower changes, and develop only that part
+        self._drawn = [] if reused and self.partial_updates else None
         outlines = self._mower(image, geometry, pose, rng)
 
         boxes = np.full((2, 4), np.nan)
@@ -373,26 +367,10 @@ class FieldRenderer:
             present[m] = False
 
         # lighting, optics, sensor
-        gain = rng.uniform(*s.gain)
-        balance = rng.uniform(0.9, 1.1, 3)
-        gamma = rng.uniform(0.8, 1.25)
-        image = 255.0 * np.clip(light.apply(image) * (gain * balance) / 255.0, 0, 1) ** gamma
-        if rng.random() < s.motion_blur_probability:
-            length = int(rng.integers(2, 4))
-            kernel = np.zeros((length, length), np.float32)
-            kernel[length // 2, :] = 1.0 / length
-            rot = cv2.getRotationMatrix2D(
-                ((length - 1) / 2, (length - 1) / 2), rng.uniform(0, 180), 1
-            )
-            kernel = cv2.warpAffine(kernel, rot, (length, length))
-            image = cv2.filter2D(image, -1, kernel / max(kernel.sum(), 1e-6))
+        optics = draw_optics(rng, s, light, image.shape, self._noise_memo)
+        if self._drawn is None:
+            image = jpeg(develop(image, light, optics), optics.quality)
         else:
-            sigma = rng.uniform(*s.blur_sigma_px)
-            if sigma > 0.15:
-                image = cv2.GaussianBlur(image, (0, 0), sigma)
-        image = image + rng.normal(0, rng.uniform(*s.noise_sigma) * light.noise_gain, image.shape)
-        image = np.clip(image, 0, 255).astype(np.uint8)
-        quality = int(rng.integers(s.jpeg_quality[0], s.jpeg_quality[1] + 1))
-        ok, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
-        image = cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1].copy()
+            image = self._develop_changes(image, light, optics, (key, rng.bit_generator.state))
+            self._drawn = None
         return RenderedFrame(image=image, boxes_px=boxes, present=present, geometry=geometry)

@@ -58,3 +58,26 @@ def test_worker_count_rules():
 def test_the_training_world_refuses_workers():
     with pytest.raises(ValueError, match="world 'training' takes no workers"):
         make_world("training", workers=2)
+
+
+def test_inside_a_ray_task_the_trials_use_the_cpus_ray_gave_it(monkeypatch):
+    """A sweep's task holds one CPU of Ray's and runs beside others: its trials stay in its
+    process rather than spawning a worker per CPU of the machine (the driver keeps them)."""
+    import sys
+    import types
+
+    from mowerlib.evaluate.pool import usable_cpus
+
+    def fake_ray(mode, cpus):
+        context = types.SimpleNamespace(worker=types.SimpleNamespace(mode=mode),
+                                        get_assigned_resources=lambda: {"CPU": cpus})  # fmt: skip
+        return types.SimpleNamespace(is_initialized=lambda: True, WORKER_MODE=1,
+                                     get_runtime_context=lambda: context)  # fmt: skip
+
+    cpus = len(os.sched_getaffinity(0))
+    monkeypatch.setitem(sys.modules, "ray", fake_ray(mode=1, cpus=1.0))
+    assert usable_cpus() == 1 and worker_count(LoopSetup(), 90, "a policy") == 1
+    monkeypatch.setitem(sys.modules, "ray", fake_ray(mode=1, cpus=2.0))
+    assert usable_cpus() == 2
+    monkeypatch.setitem(sys.modules, "ray", fake_ray(mode=0, cpus=1.0))  # the driver
+    assert usable_cpus() == cpus

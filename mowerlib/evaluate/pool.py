@@ -15,17 +15,18 @@ import dataclasses
 import multiprocessing
 import os
 import pickle
+import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
-__all__ = ["MIN_TRIALS_PER_WORKER", "worker_count", "run_in_workers"]
+__all__ = ["MIN_TRIALS_PER_WORKER", "worker_count", "usable_cpus", "run_in_workers"]
 
 MIN_TRIALS_PER_WORKER = 8  # below this a worker's start (~2-4 s: torch, the scene) outweighs it
 
 
 def worker_count(setup, n_trials: int, policy=None) -> int:
     """How many processes run `n_trials` trials: `setup.workers` when given (1: in this
-    process), else one per CPU this process may use, at most one per
+    process), else one per CPU this process may use (`usable_cpus`), at most one per
     `MIN_TRIALS_PER_WORKER` trials, and 1 for a policy that does not pickle (a lambda);
     always 1 over MQTT (one lockstep rig)."""
     if setup is None or getattr(setup, "transport", "inproc") != "inproc":
@@ -38,9 +39,20 @@ def worker_count(setup, n_trials: int, policy=None) -> int:
             raise ValueError(f"workers={workers} needs a policy that pickles (a module's "
                              f"function or object), got {policy!r}; use workers=1")  # fmt: skip
         return min(workers, max(n_trials, 1))
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    auto = max(1, min(cpus or 1, n_trials // MIN_TRIALS_PER_WORKER))
+    auto = max(1, min(usable_cpus(), n_trials // MIN_TRIALS_PER_WORKER))
     return auto if auto == 1 or _pickles(policy) else 1
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may use: inside a Ray task the CPUs Ray gave it (a sweep's task
+    holds one, and its neighbours the others), else the CPUs of its affinity mask."""
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        context = ray.get_runtime_context()
+        if context.worker.mode == ray.WORKER_MODE:  # a task, not the driver
+            return max(1, int(context.get_assigned_resources().get("CPU", 1)))
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return cpus or 1
 
 
 def _pickles(obj) -> bool:

@@ -81,3 +81,33 @@ def test_inside_a_ray_task_the_trials_use_the_cpus_ray_gave_it(monkeypatch):
     assert usable_cpus() == 2
     monkeypatch.setitem(sys.modules, "ray", fake_ray(mode=0, cpus=1.0))  # the driver
     assert usable_cpus() == cpus
+
+
+class _Raises:
+    """A policy that pickles and fails in the worker."""
+
+    def act(self, obs):
+        raise RuntimeError("policy broke in the worker")
+
+
+def test_the_workers_are_kept_between_runs_and_renewed_when_mowerlib_changes(monkeypatch):
+    from mowerlib.evaluate import pool
+
+    pool.shutdown_workers()
+    world = make_world("kinematic", reality="default", workers=2)
+    first = run("random", world, AGENT, seed=3, n_trials=16)
+    pids = pool.worker_pids()
+    assert len(pids) == 2 and os.getpid() not in pids
+    again = run("random", world, AGENT, seed=3, n_trials=16)
+    assert pool.worker_pids() == pids  # the same processes ran the second run
+    assert _rows(again) == _rows(first)
+    stamp = pool._code_stamp()
+    monkeypatch.setattr(pool, "_code_stamp", lambda: stamp + 1)  # a module was edited
+    run("random", world, AGENT, seed=3, n_trials=16)
+    renewed = pool.worker_pids()
+    assert len(renewed) == 2 and not set(renewed) & set(pids)
+    with pytest.raises(RuntimeError, match="policy broke in the worker"):
+        run("random", world, _Raises(), seed=3, n_trials=16)
+    assert pool.worker_pids() == []  # a failed run leaves no worker behind
+    pool.shutdown_workers()
+    assert all(not os.path.exists(f"/proc/{pid}") for pid in renewed)

@@ -6,11 +6,13 @@ so a chunk's trials are those of the whole run, bit for bit (`tests/test_evaluat
 Workers are started with "spawn": a fresh interpreter, no OpenMP pool or EGL context
 inherited from the parent (MuJoCo renders with `MUJOCO_GL`, egl by default here, in each
 worker). A script that calls `run` with workers must guard its top level with
-`if __name__ == "__main__":`, as every spawned pool needs.
+`if __name__ == "__main__":`, as every spawned pool needs. The workers are kept between runs
+(`worker_pool`): a notebook's or a sweep's many runs start them once.
 """
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import multiprocessing
 import os
@@ -18,8 +20,17 @@ import pickle
 import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
-__all__ = ["MIN_TRIALS_PER_WORKER", "worker_count", "usable_cpus", "run_in_workers"]
+__all__ = [
+    "MIN_TRIALS_PER_WORKER",
+    "worker_count",
+    "usable_cpus",
+    "run_in_workers",
+    "worker_pool",
+    "worker_pids",
+    "shutdown_workers",
+]
 
 MIN_TRIALS_PER_WORKER = 8  # below this a worker's start (~2-4 s: torch, the scene) outweighs it
 
@@ -76,16 +87,71 @@ def run_in_workers(runner: Callable, workers: int, policy, trials, docking, max_
                    run_seed) -> list:  # fmt: skip
     """`runner(policy, trials, ...)` over `workers` processes (each given `setup` with
     workers=1), the results in trial order. `runner` and `policy` must pickle (a module's
-    function, a policy object or its bound method)."""
+    function, a policy object or its bound method). The processes are this process's
+    `worker_pool`, kept for the next run."""
     trials = list(trials)
     size = -(-len(trials) // workers)
     chunks = [trials[i : i + size] for i in range(0, len(trials), size)]
     one = dataclasses.replace(setup, workers=1)
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(len(chunks), mp_context=context, initializer=_start_worker) as pool:
+    pool = worker_pool(len(chunks))
+    try:
         futures = [pool.submit(_chunk, runner, policy, c, docking, max_steps, one, run_seed)
                    for c in chunks]  # fmt: skip
         results = [r for f in futures for r in f.result()]
+    except BaseException:  # a task's error, a dead worker, Ctrl-C: no task left running
+        shutdown_workers()
+        raise
     if len(results) != len(trials):
         raise RuntimeError(f"the workers returned {len(results)} trials for {len(trials)}")
     return results
+
+
+_POOL: dict = {}  # "pool": the executor, "workers": its size, "code": `_code_stamp()` then
+
+
+def _code_stamp() -> int:
+    """The newest modification time (ns) of mowerlib's source: an edited module (a
+    researcher's, between two runs in one notebook) must reach the workers too."""
+    root = Path(__file__).resolve().parents[1]
+    return max(p.stat().st_mtime_ns for p in root.rglob("*.py"))
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """This process's pool of `workers` spawned trial workers, started on first use and kept
+    for the next run: a worker's start (an interpreter, torch, mowerlib: seconds) would
+    otherwise be paid again by every run, and a robustness sweep makes 46. A pool of another
+    size, or one started before mowerlib's source last changed, is replaced; the workers end
+    with this process, or with `shutdown_workers()`."""
+    stamp = _code_stamp()
+    if _POOL and (_POOL["workers"] != workers or _POOL["code"] != stamp):
+        shutdown_workers()
+    if not _POOL:
+        context = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker)
+        _POOL.update(pool=pool, workers=workers, code=stamp)
+    return _POOL["pool"]
+
+
+def worker_pids() -> list[int]:
+    """The process ids of the kept workers (none before the first pooled run)."""
+    if not _POOL:
+        return []
+    return sorted(p.pid for p in (_POOL["pool"]._processes or {}).values())
+
+
+def shutdown_workers() -> None:
+    """End the kept workers (they are started again by the next pooled run). A worker still
+    running a task is terminated."""
+    if not _POOL:
+        return
+    pool = _POOL.pop("pool")
+    _POOL.clear()
+    processes = list((pool._processes or {}).values())  # the executor offers no kill
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+        process.join(timeout=10)
+
+
+atexit.register(shutdown_workers)

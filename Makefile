@@ -65,7 +65,9 @@ system-deps:
 
 test: $(VENV)/.installed $(DATUMARO_VENV)/.installed system-deps
 	$(BIN)/ruff check .
-	MOWERLIB_DATUMARO_PYTHON=$(DATUMARO_VENV)/bin/python $(BIN)/python -m pytest
+	@# one pytest worker per CPU (pytest-xdist); a test file stays in one worker, so its module
+	@# fixtures are made once
+	MOWERLIB_DATUMARO_PYTHON=$(DATUMARO_VENV)/bin/python $(BIN)/python -m pytest -n auto --dist loadfile
 
 clean:
 	rm -rf $(VENV) $(DATUMARO_VENV)

@@ -3,6 +3,8 @@ the trials run one at a time in one process, bit for bit: the kinematic world an
 
 import dataclasses
 import os
+import signal
+import time
 
 import pytest
 
@@ -98,9 +100,16 @@ def test_the_workers_are_kept_between_runs_and_renewed_when_mowerlib_changes(mon
     first = run("random", world, AGENT, seed=3, n_trials=16)
     pids = pool.worker_pids()
     assert len(pids) == 2 and os.getpid() not in pids
+    for pid in pids:  # Jupyter's interrupt reaches the kernel's whole process group
+        os.kill(pid, signal.SIGINT)
     again = run("random", world, AGENT, seed=3, n_trials=16)
-    assert pool.worker_pids() == pids  # the same processes ran the second run
+    assert pool.worker_pids() == pids  # the same processes, still alive, ran the second run
     assert _rows(again) == _rows(first)
+    os.kill(pids[0], signal.SIGKILL)  # a worker killed while idle: the next run starts anew
+    time.sleep(0.5)
+    assert _rows(run("random", world, AGENT, seed=3, n_trials=16)) == _rows(first)
+    pids = pool.worker_pids()
+    assert len(pids) == 2 and all(os.path.exists(f"/proc/{pid}") for pid in pids)
     stamp = pool._code_stamp()
     monkeypatch.setattr(pool, "_code_stamp", lambda: stamp + 1)  # a module was edited
     run("random", world, AGENT, seed=3, n_trials=16)

@@ -17,6 +17,7 @@ import dataclasses
 import multiprocessing
 import os
 import pickle
+import signal
 import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -75,8 +76,11 @@ def _pickles(obj) -> bool:
 
 
 def _start_worker() -> None:
-    """Before a task is unpickled (which imports MuJoCo for its runner): headless GL."""
+    """Before a task is unpickled (which imports MuJoCo for its runner): headless GL. A kept
+    worker ignores Ctrl-C (Jupyter's interrupt signals the kernel's whole process group): the
+    run it serves ends its workers instead (`run_in_workers`), and an idle one lives on."""
     os.environ.setdefault("MUJOCO_GL", "egl")
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _chunk(runner: Callable, policy, trials, docking, max_steps, setup, run_seed):
@@ -123,13 +127,20 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     size, or one started before mowerlib's source last changed, is replaced; the workers end
     with this process, or with `shutdown_workers()`."""
     stamp = _code_stamp()
-    if _POOL and (_POOL["workers"] != workers or _POOL["code"] != stamp):
+    if _POOL and (_POOL["workers"] != workers or _POOL["code"] != stamp or not _alive()):
         shutdown_workers()
     if not _POOL:
         context = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker)
         _POOL.update(pool=pool, workers=workers, code=stamp)
     return _POOL["pool"]
+
+
+def _alive() -> bool:
+    """Whether the kept pool can take tasks: not broken, and none of its workers gone."""
+    pool = _POOL["pool"]
+    processes = (pool._processes or {}).values()
+    return not getattr(pool, "_broken", False) and all(p.is_alive() for p in processes)
 
 
 def worker_pids() -> list[int]:

@@ -199,3 +199,23 @@ def test_evaluate_behaviour_dock_reports_charging(tmp_path):
     assert 2.0 < summary["time_to_charge_s"] < 60.0
     rows = (out / "docking.csv").read_text().splitlines()
     assert rows[0] == "trial,charged,error_code,retries,elapsed_s" and len(rows) == 9
+
+
+def test_docking_trials_over_two_workers_equal_them_in_one_process(policy):
+    """The behaviour's trials spread over worker processes are the trials run one after
+    another here, bit for bit (each seeded by itself), in trial order."""
+    import dataclasses
+
+    from mowerlib.evaluate.docking import run_docking_trials
+    from mowerlib.evaluate.setup import LoopSetup
+
+    one = LoopSetup(reality=REALITY_PRESETS["default"], workers=1)
+    rows = {}
+    for workers in (1, 2):
+        trials = run_docking_trials(policy, "random-wide", seed=4, n_trials=16,
+                                    setup=dataclasses.replace(one, workers=workers))  # fmt: skip
+        rows[workers] = [(d.result.row(), d.charged, d.error_code, d.retries, d.elapsed_s)
+                         for d in trials]  # fmt: skip
+    assert rows[1] == rows[2] and len(rows[1]) == 16
+    assert [r[0]["trial"] for r in rows[2]] == list(range(16))
+    assert len({r[0]["final_x_m"] for r in rows[1]}) > 12  # the trials differ among themselves

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import math
 import os
 from pathlib import Path
@@ -26,8 +27,10 @@ from mowerlib.control import ControlLoop
 from mowerlib.control.behaviour import ERROR_CODES, BehaviourConfig, DockingBehaviour
 from mowerlib.core import MAX_EPISODE_STEPS, DockingConfig
 from mowerlib.evaluate.metrics import TrialResult, success_rate, table1
+from mowerlib.evaluate.pool import run_in_workers, worker_count
 from mowerlib.evaluate.protocols import protocol_trials
 from mowerlib.evaluate.runners import LoopSetup, installed_camera, loop_sensor
+from mowerlib.evaluate.setup import trial_dynamics
 from mowerlib.evaluate.writers import describe_setup, write_results
 from mowerlib.reality import SimulatedMower, placed_start
 
@@ -49,26 +52,40 @@ def run_docking_trials(policy, protocol: str = "paper90", *, seed: int = 0,
                        docking: DockingConfig | None = None, setup: LoopSetup | None = None,
                        n_trials: int | None = None, behaviour: BehaviourConfig | None = None,
                        max_steps: int = MAX_EPISODE_STEPS) -> list[DockingTrial]:  # fmt: skip
-    """The behaviour in process on every trial of `protocol` (`transport` must be inproc)."""
+    """The behaviour in process on every trial of `protocol` (`transport` must be inproc),
+    spread over `worker_count` processes as the loop runner's trials are (each trial is
+    seeded by itself: the same trials, bit for bit, in one process)."""
     docking = docking or DockingConfig()
     setup = setup or LoopSetup()
     if setup.transport != "inproc":
         raise ValueError("the docking behaviour runs in process here; over MQTT it is "
                          "`mowerlib dock --serve`")  # fmt: skip
+    behaviour = behaviour or BehaviourConfig(dt_s=docking.dt_s)
+    trials = protocol_trials(protocol, seed, n_trials)
+    runner = functools.partial(_dock_trials, behaviour=behaviour)
+    workers = worker_count(setup, len(trials), policy)
+    if workers > 1:
+        return run_in_workers(runner, workers, policy, trials, docking, max_steps, setup, seed)
+    return runner(policy, trials, docking, max_steps, setup, seed)
+
+
+def _dock_trials(policy, trials, docking: DockingConfig, max_steps: int, setup: LoopSetup,
+                 run_seed: int, *, behaviour: BehaviourConfig) -> list[DockingTrial]:  # fmt: skip
+    """`trials` one after another in this process (a worker's chunk, or all of them)."""
     detector = setup.detector
     if isinstance(detector, str | os.PathLike):
         from mowerlib.detect.infer import MarkerDetector
 
         detector = MarkerDetector.load(detector)
-    installed, geometry, training = installed_camera(setup, docking.geometry, seed)
+    installed, geometry, training = installed_camera(setup, docking.geometry, run_seed)
     control = dataclasses.replace(setup.control, max_steps=max_steps, dt_s=docking.dt_s)
-    behaviour = behaviour or BehaviourConfig(dt_s=docking.dt_s)
     target_y = float(geometry.target_pose[1])
     out = []
-    for t in protocol_trials(protocol, seed, n_trials):
+    for t in trials:
         loop = ControlLoop(policy, docking.action_array, geometry, detector, control, training)
         mower = SimulatedMower(placed_start(t, setup.reality), setup.reality, docking.dt_s,
-                               np.random.default_rng(t.seed))
+                               np.random.default_rng(t.seed),
+                               dynamics=trial_dynamics(setup, t.seed))  # fmt: skip
         r = DockingBehaviour(loop, behaviour).dock(mower, loop_sensor(setup, installed, t.seed))
         x, y, th = r.final_pose
         end = "docked" if r.error_code in AT_THE_LINE else "failed"

@@ -167,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
         "files": {"agent": "results/agent.pt", "vision_loop": "results/detector-field.pt",
                   "mujoco": "results/detector-mujoco.pt"},
         "cpus": len(os.sched_getaffinity(0)), "rounds": args.rounds,
-        "machine_note": "a 2-core machine shared with other agents' jobs (see each run's "
-                        "load_average_1min): both times are inflated; the ratio is steadier",
+        "machine_note": "a machine that may be shared with other jobs: each run's "
+                        "load_average_1min says how loaded it was; the ratio is steadier "
+                        "than either time",
         "stages": stages,
     }  # fmt: skip
     args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -106,7 +106,9 @@ def test_the_workers_are_kept_between_runs_and_renewed_when_mowerlib_changes(mon
     assert pool.worker_pids() == pids  # the same processes, still alive, ran the second run
     assert _rows(again) == _rows(first)
     os.kill(pids[0], signal.SIGKILL)  # a worker killed while idle: the next run starts anew
-    time.sleep(0.5)
+    deadline = time.monotonic() + 30
+    while pool._alive() and time.monotonic() < deadline:  # until the kill has landed
+        time.sleep(0.05)
     assert _rows(run("random", world, AGENT, seed=3, n_trials=16)) == _rows(first)
     pids = pool.worker_pids()
     assert len(pids) == 2 and all(os.path.exists(f"/proc/{pid}") for pid in pids)

@@ -147,7 +147,8 @@ class FieldRenderer:
         px = (uv + 1.0) * np.array([self.width, self.height]) / 2 - 0.5
         pts = np.round(px * (1 << shift)).astype(np.int32) - (np.array(origin) << shift)
         cv2.fillPoly(image, [pts], color, lineType=cv2.LINE_AA, shift=shift)
-        self._touch(px)
+        if self._drawn is not None:  # (a dataset's frames never track: no work for them)
+            self._touch(px)
 
     def _touch(self, px: np.ndarray, margin: int = 2) -> tuple[int, int, int, int]:
         """The box (y0, y1, x0, x1, clipped to the frame) of the pixels `px` (x, y) and
@@ -303,7 +304,8 @@ class FieldRenderer:
         color = rng.uniform([20, 60, 10], [90, 140, 60])
         cv2.fillPoly(image, [np.round(pts * 16).astype(np.int32)], tuple(float(c) for c in color),
                      cv2.LINE_AA, _SHIFT)  # fmt: skip
-        self._touch(pts)
+        if self._drawn is not None:
+            self._touch(pts)
 
     def _develop_changes(self, image, light, optics, key) -> np.ndarray:
         """The frame `jpeg(develop(image))` of a reused scene from the scene's own frame
@@ -316,10 +318,8 @@ class FieldRenderer:
         box = self._changed_box()
         if box is None:  # nothing of the mower in view
             return decoded.copy()
-        (y0, y1, x0, x1), pixels = develop_box(image, light, optics, box)
-        sensor = sensor.copy()
-        sensor[y0:y1, x0:x1] = pixels
-        return jpeg_box(sensor, decoded, optics.quality, (y0, y1, x0, x1))
+        changed, pixels = develop_box(image, light, optics, box)
+        return jpeg_box(sensor, decoded, optics.quality, changed, pixels)
 
     # ------------------------------------------------------------------ one frame
     def render(self, pose, rng: np.random.Generator) -> RenderedFrame:

@@ -124,13 +124,17 @@ def develop_box(image: np.ndarray, light, optics: Optics, box) -> tuple[tuple, n
     return out, np.clip(crop, 0, 255).astype(np.uint8)
 
 
-def jpeg_box(sensor: np.ndarray, decoded: np.ndarray, quality: int, box) -> np.ndarray:
-    """`jpeg(sensor)` for a sensor image that differs from the one `decoded` came from only
-    inside `box`: only the blocks around the box are compressed and decoded again."""
+def jpeg_box(sensor: np.ndarray, decoded: np.ndarray, quality: int, box,
+             pixels: np.ndarray) -> np.ndarray:  # fmt: skip
+    """`jpeg` of the sensor image `sensor` (whose `jpeg` is `decoded`) with `box` replaced by
+    `pixels`: only the 16-px blocks around the box are compressed and decoded again."""
     blocks = grow(box, 0, sensor.shape, snap=_MCU)  # the 16-px blocks the change touches
     out = grow(blocks, _UPSAMPLE_REACH_PX, sensor.shape)  # the decoded pixels it reaches
     y0, y1, x0, x1 = grow(blocks, _MCU, sensor.shape, snap=_MCU)  # decoded with a margin
-    part = jpeg(sensor[y0:y1, x0:x1], quality)
+    crop = sensor[y0:y1, x0:x1].copy()
+    by0, by1, bx0, bx1 = box
+    crop[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0] = pixels
+    part = jpeg(crop, quality)
     frame = decoded.copy()
     oy0, oy1, ox0, ox1 = out
     frame[oy0:oy1, ox0:ox1] = part[oy0 - y0 : oy1 - y0, ox0 - x0 : ox1 - x0]

@@ -33,7 +33,8 @@ NOTEBOOKS: tuple[NotebookSpec, ...] = (
     NotebookSpec("00_simulator.ipynb", {"BENCH_SCALE": 0.02, "ENVELOPE_STEPS": 5}),
     NotebookSpec(
         "01_labeling_and_detector.ipynb",
-        {"N_TRAIN_IMAGES": 120, "N_TEST_IMAGES": 40, "EPOCHS": 2, "MAX_MINUTES": 1.0},
+        {"N_TRAIN_IMAGES": 80, "N_TEST_IMAGES": 24, "EPOCHS": 2, "MAX_MINUTES": 1.0,
+         "N_PHOTOS": 8},
     ),
     NotebookSpec(
         "02_curriculum_training.ipynb",

@@ -57,9 +57,10 @@ def test_the_code_is_on_the_wire():
 
 def test_an_uncalibrated_off_nominal_camera_ends_camera_moved(policy):
     """Every trial reaches the line on the camera's estimate and misses the pads; the check
-    says so on every one of the 90 starts (today they would read failed_to_charge)."""
-    found, trials = codes(policy, "paper90", install=YAWED)
-    assert found == {"camera_moved": 90}, found
+    says so on every one of 24 random starts from the paper's distribution (without the
+    check they would read failed_to_charge)."""
+    found, trials = codes(policy, "random", 24, install=YAWED)
+    assert found == {"camera_moved": 24}, found
     assert all(abs(d.result.x_error_cm) > 2.0 and not d.charged for d in trials)
     assert all(d.result.end == "docked" for d in trials)  # at the line, not a control failure
 

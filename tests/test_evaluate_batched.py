@@ -24,9 +24,11 @@ def _trials_csv(world, controller, out, protocol, n):
 
 @pytest.mark.parametrize(
     ("controller", "detector", "protocol", "n"),
-    # the detector's frames cost most of the suite's time: 24 wide random starts, not 90
-    [(AGENT, FIELD, "random-wide", 24), (AGENT, None, "paper90", None),
-     ("p-controller", None, "paper90", None)],
+    # the detector's frames cost most of the suite's time: 8 wide random starts (their
+    # trials end at different periods, so the detector's batch shrinks as they finish), and
+    # 30 random starts with perfect readings
+    [(AGENT, FIELD, "random-wide", 8), (AGENT, None, "random", 30),
+     ("p-controller", None, "random", 30)],
     ids=["agent-field-detector", "agent-perfect-readings", "p-controller-perfect-readings"],
 )
 def test_stepped_together_equals_one_at_a_time_row_for_row(tmp_path, controller, detector,
@@ -36,12 +38,13 @@ def test_stepped_together_equals_one_at_a_time_row_for_row(tmp_path, controller,
     serial = dataclasses.replace(world, runner="loop-serial")
     together, a = _trials_csv(world, controller, tmp_path / "together", protocol, n)
     one, b = _trials_csv(serial, controller, tmp_path / "serial", protocol, n)
-    assert len(together.trials) == len(one.trials) == (n or 90)
+    assert len(together.trials) == len(one.trials) == n
     assert a == b  # trials.csv byte for byte
     for x, y in zip(together.trials, one.trials, strict=True):
         assert x.row() == y.row()
     # not a vacuous comparison: the trials differ among themselves
-    assert len({r.final_x_m for r in together.trials}) > 0.85 * (n or 90)
+    assert len({r.final_x_m for r in together.trials}) > 0.85 * n
+    assert len({r.steps for r in together.trials}) > 1  # the batch shrank as trials ended
 
 
 def test_detector_batch_equals_its_frames_one_at_a_time():

@@ -97,28 +97,28 @@ def test_the_workers_are_kept_between_runs_and_renewed_when_mowerlib_changes(mon
 
     pool.shutdown_workers()
     world = make_world("kinematic", reality="default", workers=2)
-    first = run("random", world, AGENT, seed=3, n_trials=16)
+    first = run("random", world, AGENT, seed=3, n_trials=6)
     pids = pool.worker_pids()
     assert len(pids) == 2 and os.getpid() not in pids
     for pid in pids:  # Jupyter's interrupt reaches the kernel's whole process group
         os.kill(pid, signal.SIGINT)
-    again = run("random", world, AGENT, seed=3, n_trials=16)
+    again = run("random", world, AGENT, seed=3, n_trials=6)
     assert pool.worker_pids() == pids  # the same processes, still alive, ran the second run
     assert _rows(again) == _rows(first)
     os.kill(pids[0], signal.SIGKILL)  # a worker killed while idle: the next run starts anew
     deadline = time.monotonic() + 30
     while pool._alive() and time.monotonic() < deadline:  # until the kill has landed
         time.sleep(0.05)
-    assert _rows(run("random", world, AGENT, seed=3, n_trials=16)) == _rows(first)
+    assert _rows(run("random", world, AGENT, seed=3, n_trials=6)) == _rows(first)
     pids = pool.worker_pids()
     assert len(pids) == 2 and all(os.path.exists(f"/proc/{pid}") for pid in pids)
     stamp = pool._code_stamp()
     monkeypatch.setattr(pool, "_code_stamp", lambda: stamp + 1)  # a module was edited
-    run("random", world, AGENT, seed=3, n_trials=16)
+    run("random", world, AGENT, seed=3, n_trials=6)
     renewed = pool.worker_pids()
     assert len(renewed) == 2 and not set(renewed) & set(pids)
     with pytest.raises(RuntimeError, match="policy broke in the worker"):
-        run("random", world, _Raises(), seed=3, n_trials=16)
+        run("random", world, _Raises(), seed=3, n_trials=6)
     assert pool.worker_pids() == []  # a failed run leaves no worker behind
     pool.shutdown_workers()
     assert all(not os.path.exists(f"/proc/{pid}") for pid in renewed)

@@ -158,14 +158,14 @@ def test_notebook_00_simulator(executed):
 @pytest.mark.notebook
 def test_notebook_01_labeling_and_detector(executed):
     record, out = executed("01_labeling_and_detector")
-    assert record["n_train_images"] == 120 and record["n_test_images"] == 40
+    assert record["n_train_images"] == 80 and record["n_test_images"] == 24
     for style in ("sim", "field"):
         assert record["training"][style]["epochs_run"] == 2
         assert (out / record["weights"][style]).stat().st_size > 10_000
         losses = (out / f"detector-{style}-loss.csv").read_text().splitlines()
         assert len(losses) == 3  # header + 2 epochs
     for m in record["metrics"].values():
-        assert m["n_images"] == 40 and m["n_markers_present"] + m["n_markers_absent"] == 80
+        assert m["n_images"] == 24 and m["n_markers_present"] + m["n_markers_absent"] == 48
     # the recorded figures are the ones the written weights give on the written test set
     from mowerlib.detect.infer import MarkerDetector
     from mowerlib.detect.labels import load_split

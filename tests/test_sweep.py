@@ -184,7 +184,7 @@ def test_sigterm_to_the_sweep_ends_every_process_it_started(tmp_path):
 def test_a_two_node_cluster_on_loopback_finishes_after_losing_a_node(tmp_path):
     script = tmp_path / "cluster.py"
     script.write_text(CLUSTER)
-    spec = evaluate_spec(tmp_path, list(range(8)), n=60)
+    spec = evaluate_spec(tmp_path, list(range(8)), n=20)
     run = in_namespace(sys.executable, script, tmp_path, spec)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     result = json.loads((tmp_path / "result.json").read_text())

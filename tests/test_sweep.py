@@ -110,6 +110,7 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert (again["skipped"], again["finished"]) == (4, 0)
     assert again["nodes"] == summary["nodes"] and again["nodes_this_run"] == []
     assert "on 0 node(s)" in rerun.stdout
+    assert summary["cluster"]["ray_used"] and not again["cluster"]["ray_used"]  # none started
     assert again["table1"] == summary["table1"] and again["aggregate"] == "table1"
 
 

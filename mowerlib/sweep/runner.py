@@ -45,8 +45,10 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, address: str | None = None,
     cluster: dict[str, Any] = {"mode": "sequential" if sequential else "ray"}
     if sequential:
         _run_sequential(spec, tasks, bar)
-    else:
+    elif todo:
         cluster.update(_run_on_ray(spec, tasks, address, num_cpus, bar))
+    else:  # every task finished before: no Ray to start (its start is most of a rerun)
+        cluster.update({"address": None, "nodes": [], "ray_used": False})
     bar.close()
     summary = summarise(spec, tasks, time.perf_counter() - t0, cluster)
     write_json_atomic(out / "summary.json", summary)
@@ -112,7 +114,7 @@ def _run_on_ray(spec: SweepSpec, tasks: list[SweepTask], address: str | None,
                      configure_logging=False)  # fmt: skip
         else:
             ray.init(address=address, log_to_driver=False, configure_logging=False)
-    info = {"address": address or "local",
+    info = {"address": address or "local", "ray_used": True,
             "nodes": [n["NodeID"] for n in ray.nodes() if n["Alive"]]}
     try:
         remote = ray.remote(_remote_task)

@@ -9,6 +9,7 @@ so a sweep takes seconds; the detector's own errors are measured in the 90-trial
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -62,6 +63,10 @@ def robustness_sweep(
     base = base or REALITY_PRESETS["default"]
     control = control or ControlConfig(assumed_latency_steps=base.latency_steps)
     out: dict[str, dict[str, Any]] = {}
+    # (controller, reality) → summary: a level that gives the base reality (the default's own
+    # latency, slip and mounting, zero noise and drops) is the same trials under every factor
+    # (each trial seeded by itself), so it runs once per controller
+    ran: dict[tuple[str, RealityConfig], dict[str, Any]] = {}
     for factor, spec in factors.items():
         factor_levels = list((levels or {}).get(factor, spec["levels"]))
         entry: dict[str, Any] = {"levels": factor_levels, "unit": spec["unit"],
@@ -70,12 +75,14 @@ def robustness_sweep(
             summaries = []
             for level in factor_levels:
                 reality = _reality_at(base, spec["fields"], level)
-                setup = LoopSetup(detector=None, reality=reality, control=control)
-                n = None if protocol == "paper90" else n_trials
-                results = run_protocol(policy, protocol, seed=seed, docking_config=docking,
-                                       runner="loop", setup=setup, n_trials=n)  # fmt: skip
-                summaries.append({"level": level, "success_rate": success_rate(results),
-                                  "table1": table1(results)})  # fmt: skip
+                if (name, reality) not in ran:
+                    setup = LoopSetup(detector=None, reality=reality, control=control)
+                    n = None if protocol == "paper90" else n_trials
+                    results = run_protocol(policy, protocol, seed=seed, docking_config=docking,
+                                           runner="loop", setup=setup, n_trials=n)  # fmt: skip
+                    ran[name, reality] = {"success_rate": success_rate(results),
+                                          "table1": table1(results)}  # fmt: skip
+                summaries.append({"level": level, **copy.deepcopy(ran[name, reality])})
             entry[name] = summaries
         out[factor] = entry
     return out

@@ -109,10 +109,11 @@ def _claims():
     bumps = mj["table1"]["DDQN + MuJoCo detector, bumps 1 cm"]["table1"]
     p_flat = mj["table1"]["P-controller + MuJoCo detector, flat"]["table1"]
     xy = [(r, c) for r, c in cells if c != "theta_deg"]
-    p_lower = [("mae", "x_cm"), ("mae", "y_cm"), ("rmse", "x_cm")]
+    p_lower = [("mae", "x_cm"), ("rmse", "x_cm")]
     th = [(r, "theta_deg") for r in ("max_abs", "mae", "rmse")]
     half = [(r, c) for r, c in cells if not hw["at_or_below_half_paper"][r][c]]
     over_flat = [(r, c) for r, c in cells if flat[r][c] > paper[r][c]]
+    over_bumps = [(r, c) for r, c in cells if bumps[r][c] > paper[r][c]]
     rob = hw["robustness"]
 
     def docks_all(factor, up_to):
@@ -172,39 +173,48 @@ def _claims():
          and p_ctl["mae"]["x_cm"] < ddqn["mae"]["x_cm"]),
         (ev, "All three θ cells are lower", all(ddqn[r][c] < p_ctl[r][c] for r, c in th)),
         (rd, "Heading: the agent is better.", all(ddqn[r][c] < p_ctl[r][c] for r, c in th)),
-        (ev, "The P-controller is lower in three of the six X and Y",
+        (ev, "The P-controller is lower in two of the six X and Y",
          [(r, c) for r, c in xy if p_ctl[r][c] < ddqn[r][c]] == p_lower),
-        (ev, "and the agent in the worst cases and RMSE Y",
+        (ev, "and the agent in the other four, the worst cases, MAE Y and RMSE Y",
          [(r, c) for r, c in xy if ddqn[r][c] < p_ctl[r][c]]
-         == [("max_abs", "x_cm"), ("max_abs", "y_cm"), ("rmse", "y_cm")]),
-        (rd, "The P-controller is lower in three of the six X and Y",
+         == [("max_abs", "x_cm"), ("max_abs", "y_cm"), ("mae", "y_cm"), ("rmse", "y_cm")]),
+        (rd, "The P-controller is lower in two of the six X and Y",
          [(r, c) for r, c in xy if p_ctl[r][c] < ddqn[r][c]] == p_lower),
-        (rd, "the agent has the smaller worst",
+        (rd, "the agent in the other four, the worst cases among them",
+         [(r, c) for r, c in xy if ddqn[r][c] < p_ctl[r][c]]
+         == [(r, c) for r, c in xy if (r, c) not in p_lower]),
+        (rd, "the worst cases among them (max X",
          all(ddqn["max_abs"][c] < p_ctl["max_abs"][c] for c in ("x_cm", "y_cm"))),
         (ev, "the P-controller has the smaller worst case",
          p_flat["max_abs"]["theta_deg"] < flat["max_abs"]["theta_deg"]
          and p_flat["max_abs"]["x_cm"] < flat["max_abs"]["x_cm"]),
         (mu, "has the smaller worst case",
          p_flat["max_abs"]["theta_deg"] < flat["max_abs"]["theta_deg"]),
-        (ev, "the P-controller is lower in MAE θ too",
-         p_flat["mae"]["theta_deg"] < flat["mae"]["theta_deg"]),
-        (ev, "the agent is lower in the three Y cells",
-         all(flat[r]["y_cm"] < p_flat[r]["y_cm"] for r in ("max_abs", "mae", "rmse"))),
+        (ev, "and it is lower in every X cell",
+         all(p_flat[r]["x_cm"] < flat[r]["x_cm"] for r in ("max_abs", "mae", "rmse"))),
+        (ev, "the agent is lower in MAE θ and RMSE θ",
+         all(flat[r]["theta_deg"] < p_flat[r]["theta_deg"] for r in ("mae", "rmse"))),
+        (ev, "the agent is lower in MAE Y and RMSE Y, the P-controller in max Y",
+         all(flat[r]["y_cm"] < p_flat[r]["y_cm"] for r in ("mae", "rmse"))
+         and p_flat["max_abs"]["y_cm"] < flat["max_abs"]["y_cm"]),
         (rd, "smaller worst heading",
          p_flat["max_abs"]["theta_deg"] < flat["max_abs"]["theta_deg"]),
-        (rd, "the smaller X errors and the lower MAE θ",
-         all(p_flat[r]["x_cm"] < flat[r]["x_cm"] for r in ("max_abs", "mae", "rmse"))
-         and p_flat["mae"]["theta_deg"] < flat["mae"]["theta_deg"]),
-        (rd, "the agent keeps the lower Y errors",
-         all(flat[r]["y_cm"] < p_flat[r]["y_cm"] for r in ("max_abs", "mae", "rmse"))),
-        (mu, "on 1 cm bumps, with every cell at or below the paper's hardware figure",
-         all(bumps[r][c] <= paper[r][c] for r, c in cells)),
-        (mu, "two cells are above it: max X",
-         over_flat == [("max_abs", "x_cm"), ("max_abs", "theta_deg")]),
-        (ev, "neither holds on longer",
-         success("latency", "DDQN", 3) == success("latency", "P-controller", 3)),
-        (rd, "the agent does not tolerate it better",
-         success("latency", "DDQN", 3) <= success("latency", "P-controller", 3)),
+        (rd, "and the smaller X errors",
+         all(p_flat[r]["x_cm"] < flat[r]["x_cm"] for r in ("max_abs", "mae", "rmse"))),
+        (rd, "the agent has the lower MAE θ",
+         all(flat[r]["theta_deg"] < p_flat[r]["theta_deg"] for r in ("mae", "rmse"))),
+        (rd, "and the lower MAE and RMSE Y",
+         all(flat[r]["y_cm"] < p_flat[r]["y_cm"] for r in ("mae", "rmse"))),
+        (mu, "In both, one cell is above the paper's hardware figure: max X",
+         over_flat == over_bumps == [("max_abs", "x_cm")]),
+        (ev, "neither holds on much longer",  # two starts of 50 at most between them
+         abs(success("latency", "DDQN", 3) - success("latency", "P-controller", 3)) <= 0.04),
+        (ev, "with less latency the P-controller docks every start where the agent does not",
+         all(t["success_rate"] == 1.0 for t in rob["latency"]["P-controller"][:3])
+         and not all(t["success_rate"] == 1.0 for t in rob["latency"]["DDQN"][:3])),
+        (rd, "at none and two periods the P-controller docks every start and the agent does not",
+         all(success("latency", "P-controller", i) == 1.0 for i in (0, 2))
+         and all(success("latency", "DDQN", i) < 1.0 for i in (0, 2))),
         (ev, "detections dropped the agent docks slightly more",
          success("dropped detections", "DDQN", 3)
          > success("dropped detections", "P-controller", 3)),

@@ -79,9 +79,10 @@ def _git(*args: str) -> str:
                           text=True).stdout.strip()  # fmt: skip
 
 
-def _run(argv: list[str], tree: Path, may_fail: bool = False) -> dict:
+def _run(argv: list[str], tree: Path, may_fail: bool = False, scratch: Path | None = None) -> dict:
     """One process in `tree`: wall seconds, CPU seconds (user + system, with children), and
-    the last line it printed; a failure raises unless `may_fail` (then its code is kept)."""
+    the last line it printed, with the `scratch` directory written `<tmp>` (the record holds
+    no machine path); a failure raises unless `may_fail` (then its code is kept)."""
     env = {**os.environ, "PYTHONPATH": str(tree), "MPLBACKEND": "Agg"}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -93,7 +94,10 @@ def _run(argv: list[str], tree: Path, may_fail: bool = False) -> dict:
                            f"{done.stderr[-2000:]}")  # fmt: skip
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     lines = done.stdout.strip().splitlines()
-    return {"wall_s": wall, "cpu_s": cpu, "last_line": lines[-1] if lines else "",
+    last = lines[-1] if lines else ""
+    if scratch is not None:
+        last = last.replace(str(scratch), "<tmp>")
+    return {"wall_s": wall, "cpu_s": cpu, "last_line": last,
             "returncode": done.returncode}
 
 
@@ -160,7 +164,8 @@ def main() -> int:
                     record[stage] = {}
                     for name in order:
                         record[stage][name] = _run(stages[stage](trees[name]), trees[name],
-                                                   may_fail=stage == "test_collection")
+                                                   may_fail=stage == "test_collection",
+                                                   scratch=work)  # fmt: skip
                     print(f"round {i + 1}/{args.rounds} {stage}: base "
                           f"{record[stage]['base']['wall_s']:.2f} s, head "
                           f"{record[stage]['head']['wall_s']:.2f} s", flush=True)  # fmt: skip

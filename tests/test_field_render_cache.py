@@ -93,3 +93,20 @@ def test_grow_snaps_and_clips_a_box():
     assert grow((20, 40, 50, 70), 0, (180, 320), snap=16) == (16, 48, 48, 80)
     assert grow((170, 180, 300, 320), 16, (180, 320), snap=16) == (144, 180, 272, 320)
     assert grow((0, 5, 0, 5), 8, (180, 320)) == (0, 13, 0, 13)
+
+
+def test_the_sensor_noise_in_place_is_the_expression_it_replaces():
+    from mowerlib.sim.optics import add_image_noise
+
+    rng = np.random.default_rng(5)
+    for sigma in (0.5, 2.0, 40.0):  # 40: many pixels clipped at both ends
+        image = rng.integers(0, 256, (180, 320, 3), dtype=np.uint8)
+        image[:20] = 0
+        image[-20:] = 255
+        a, b = np.random.default_rng([7, 1]), np.random.default_rng([7, 1])
+        expected = np.clip(image + a.normal(0, sigma, image.shape), 0, 255).astype(np.uint8)
+        got = add_image_noise(image, sigma, b)
+        assert got.dtype == np.uint8 and got.shape == image.shape
+        np.testing.assert_array_equal(got, expected)
+        assert a.random() == b.random()  # the generator drew the same numbers
+    assert image.max() == 255 and image[:20].max() == 0  # the input is not written to

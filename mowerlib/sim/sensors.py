@@ -58,8 +58,9 @@ class RenderedCamera:
         else:  # the same scene draws every frame: re-seed the scene's generator
             image = self._field.render(pose, np.random.default_rng([self.scene_seed, 0])).image
         if self.noise > 0:
-            noisy = image + self.rng.normal(0, self.noise, image.shape)
-            image = np.clip(noisy, 0, 255).astype(np.uint8)
+            from mowerlib.sim.optics import add_image_noise  # cv2's import, when there is noise
+
+            image = add_image_noise(image, self.noise, self.rng)
         return image
 
 

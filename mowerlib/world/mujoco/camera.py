@@ -104,6 +104,7 @@ class MujocoCamera:
     def capture(self) -> np.ndarray:
         image = self.camera.rgb(self.mower.data)
         if self.noise > 0:
-            noisy = image + self.rng.normal(0, self.noise, image.shape)
-            image = np.clip(noisy, 0, 255).astype(np.uint8)
+            from mowerlib.sim.optics import add_image_noise  # cv2's import, when there is noise
+
+            image = add_image_noise(image, self.noise, self.rng)
         return image

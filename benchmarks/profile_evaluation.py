@@ -41,6 +41,7 @@ def _cut_paths(text: str) -> str:
     site = next((p for p in sys.path if p.endswith("site-packages")), None)
     if site:
         text = text.replace(site, "<site-packages>")
+    text = text.replace(os.path.dirname(os.__file__), "<stdlib>")
     return text.replace(str(ROOT) + os.sep, "")
 
 

@@ -42,7 +42,7 @@ from mowerlib.core.ops import SCALAR
 from mowerlib.geometry import GeometryConfig
 
 __all__ = ["RealityConfig", "REALITY_PRESETS", "load_reality", "SimulatedMower", "mounted_camera",
-           "placed_start", "executed_velocity"]  # fmt: skip
+           "placed_start", "executed_velocity", "add_image_noise"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,17 @@ def load_reality(spec: str | Path | RealityConfig) -> RealityConfig:
     if unknown:
         raise ValueError(f"reality file {path}: unknown fields {unknown}; known: {sorted(known)}")
     return RealityConfig(**data)
+
+
+def add_image_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """`image` (uint8) with Gaussian noise of σ `sigma` (pixel levels) from `rng`, clipped to
+    8 bits: `np.clip(image + rng.normal(0, sigma, image.shape), 0, 255).astype(np.uint8)`,
+    the same numbers, without its two frame-sized temporaries (most of the cost is the draw
+    itself). The kinematic world's camera and MuJoCo's add `image_noise_sigma` this way."""
+    noisy = rng.normal(0, sigma, image.shape)
+    np.add(noisy, image, out=noisy)
+    np.clip(noisy, 0, 255, out=noisy)
+    return noisy.astype(np.uint8)
 
 
 def mounted_camera(

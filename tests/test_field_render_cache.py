@@ -96,7 +96,7 @@ def test_grow_snaps_and_clips_a_box():
 
 
 def test_the_sensor_noise_in_place_is_the_expression_it_replaces():
-    from mowerlib.sim.optics import add_image_noise
+    from mowerlib.reality import add_image_noise
 
     rng = np.random.default_rng(5)
     for sigma in (0.5, 2.0, 40.0):  # 40: many pixels clipped at both ends

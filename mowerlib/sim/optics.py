@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Optics", "draw_optics", "develop", "jpeg", "develop_box", "jpeg_box", "grow",
-           "add_image_noise"]
+__all__ = ["Optics", "draw_optics", "develop", "jpeg", "develop_box", "jpeg_box", "grow"]
 
 _MCU = 16  # JPEG's block of 4:2:0 colour (libjpeg's default): the grid a box is snapped to
 _UPSAMPLE_REACH_PX = 8  # ≥ how far a changed block's decoded colour reaches (fancy upsampling)
@@ -140,14 +139,3 @@ def jpeg_box(sensor: np.ndarray, decoded: np.ndarray, quality: int, box,
     oy0, oy1, ox0, ox1 = out
     frame[oy0:oy1, ox0:ox1] = part[oy0 - y0 : oy1 - y0, ox0 - x0 : ox1 - x0]
     return frame
-
-
-def add_image_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:
-    """`image` (uint8) with Gaussian noise of σ `sigma` (pixel levels) from `rng`, clipped to
-    8 bits: `np.clip(image + rng.normal(0, sigma, image.shape), 0, 255).astype(np.uint8)`,
-    the same numbers, computed in place on the noise (half the time: two frame-sized float64
-    arrays fewer)."""
-    noisy = rng.normal(0, sigma, image.shape)
-    np.add(noisy, image, out=noisy)
-    np.clip(noisy, 0, 255, out=noisy)
-    return noisy.astype(np.uint8)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mowerlib.geometry import Geometry, GeometryConfig
-from mowerlib.reality import RealityConfig
+from mowerlib.reality import RealityConfig, add_image_noise
 
 __all__ = ["RenderedCamera", "TruthReader"]
 
@@ -58,8 +58,6 @@ class RenderedCamera:
         else:  # the same scene draws every frame: re-seed the scene's generator
             image = self._field.render(pose, np.random.default_rng([self.scene_seed, 0])).image
         if self.noise > 0:
-            from mowerlib.sim.optics import add_image_noise  # cv2's import, when there is noise
-
             image = add_image_noise(image, self.noise, self.rng)
         return image
 

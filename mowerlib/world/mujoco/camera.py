@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mowerlib.reality import add_image_noise
 from mowerlib.world.mujoco.model import (
     CAMERA_NAME,
     LABEL_SUPERSAMPLE,
@@ -104,7 +105,5 @@ class MujocoCamera:
     def capture(self) -> np.ndarray:
         image = self.camera.rgb(self.mower.data)
         if self.noise > 0:
-            from mowerlib.sim.optics import add_image_noise  # cv2's import, when there is noise
-
             image = add_image_noise(image, self.noise, self.rng)
         return image

@@ -10,7 +10,13 @@ from mowerlib.core.dynamics import DynamicsRanges
 from mowerlib.reality import RealityConfig
 from mowerlib.sim import DockingConfig, EndKind, MowerDockingVectorEnv
 
-__all__ = ["GreedyValidation", "select_snapshot", "PRECISE_X_CM", "PRECISE_THETA_DEG"]
+__all__ = [
+    "GreedyValidation",
+    "select_snapshot",
+    "patience_stop",
+    "PRECISE_X_CM",
+    "PRECISE_THETA_DEG",
+]
 
 PRECISE_X_CM = 2.0  # the issue's accuracy aims for the largest offsets: |X| ≤ 2 cm ...
 PRECISE_THETA_DEG = 3.0  # ... and |θ| ≤ 3°
@@ -125,3 +131,25 @@ def select_snapshot(figures: list[dict]) -> int:
     ok &= precise >= precise[ok].max() - PRECISE_TOLERANCE
     candidates = np.flatnonzero(ok)
     return int(candidates[np.argmin(offsets[candidates])])
+
+
+def patience_stop(figures: list[dict], patience: int) -> int | None:
+    """How many validations the final phase runs under the patience rule: the first n at
+    which the snapshot `select_snapshot` keeps among the first n has not changed over the
+    last `patience` validations (it was already kept after validation n − patience); None
+    when that never happens within `figures` (the phase runs its budget).
+
+    Stopping there changes no weights: the snapshots before the stop are the same, the
+    learning-rate decay runs on the phase's budget either way, and the snapshot kept is the
+    one kept after n validations. It differs from the whole budget's only if a later
+    snapshot would have won (`benchmarks/tuning/final_phase_stop.py` counts how often)."""
+    if patience < 1:
+        raise ValueError(f"patience must be a number of validations ≥ 1, got {patience!r}")
+    kept, since = None, 0
+    for n in range(1, len(figures) + 1):
+        now = select_snapshot(figures[:n])
+        since = since + 1 if now == kept else 0
+        kept = now
+        if since >= patience:
+            return n
+    return None

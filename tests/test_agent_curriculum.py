@@ -281,3 +281,46 @@ def test_config_for_run_applies_a_runs_overrides():
     default = CurriculumConfig.for_run()
     assert default == dataclasses.replace(CurriculumConfig(), dqn=dataclasses.replace(
         CurriculumConfig().dqn, seed=0))  # fmt: skip
+
+
+def test_patience_stop_counts_validations_since_the_kept_snapshot_last_changed():
+    from mowerlib.agent.validation import patience_stop
+
+    def f(offsets, success=1.0):
+        return {"success_rate": success, "precise_rate_all": 1.0, "offsets": offsets}
+
+    # kept: #0, #1, #1, #1, #4 (better offsets), then #4 for three more validations
+    figures = [f(0.9), f(0.5), f(0.7), f(0.6), f(0.3), f(0.8), f(0.4), f(0.35)]
+    assert patience_stop(figures, 2) == 4  # #1 kept after 2, unchanged after 3 and 4
+    assert patience_stop(figures, 3) == 8  # #4 kept after 5, unchanged over 6, 7, 8
+    assert patience_stop(figures, 4) is None  # never four in a row: the whole budget
+    # a snapshot docking more starts changes the kept one however coarse it is
+    assert patience_stop([f(0.3, 0.98), f(0.3, 0.98), f(0.9), f(0.9)], 2) is None
+    with pytest.raises(ValueError, match="patience must be .* ≥ 1, got 0"):
+        patience_stop(figures, 0)
+
+
+def test_final_phase_patience_ends_the_phase_with_the_weights_it_would_have_kept():
+    from mowerlib.agent.validation import patience_stop, select_snapshot
+
+    cfg = tiny(phase_thresholds=(None,), phase_max_env_steps=(2_400,), validation_every=5,
+               max_episode_steps=60)
+    whole = train_curriculum(cfg, progress=False)
+    figures = [f for f, _ in whole.snapshots]
+    patience = next(p for p in (2, 3, 4) if patience_stop(figures, p) is not None)
+    n = patience_stop(figures, patience)
+    assert n < len(figures)  # the rule ends this run early: the test means something
+    stopped = train_curriculum(dataclasses.replace(cfg, final_phase_patience=patience),
+                               progress=False)  # fmt: skip
+    assert len(stopped.snapshots) == n and stopped.env_steps < whole.env_steps
+    record = stopped.phases[-1]
+    assert record.stopped_by_patience and not whole.phases[-1].stopped_by_patience
+    assert f"has not changed over {patience} validations" in record.message
+    assert [f for f, _ in stopped.snapshots] == figures[:n]  # the same run up to the stop
+    kept = whole.snapshots[select_snapshot(figures[:n])][1]
+    for name, tensor in stopped.agent.online.state_dict().items():
+        assert torch.equal(tensor, kept[name]), name
+    with pytest.raises(ValueError, match="final_phase_patience .* got 0"):
+        tiny(final_phase_patience=0)
+    with pytest.raises(ValueError, match="select_best_policy=False"):
+        tiny(final_phase_patience=5, select_best_policy=False)

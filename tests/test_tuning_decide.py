@@ -119,12 +119,20 @@ def test_a_baseline_record_gives_the_default_row_of_another_field():
     assert verdict["figures"]["0.15"]["mae_theta_deg"] == 1.0 and not verdict["replaces_default"]
 
 
+TRAINER_STARTS = "random_trainer_validation"  # the trainer's own 1,024 training-box starts
+
+
 def test_every_tuning_record_names_random_starts_from_the_validation_seeds():
     """No record under results/tuning/ comes from the paper90 grid or a run seed: each names
-    a random-start protocol and the validation seeds (the tuning rule of RULES.md)."""
+    a random-start protocol and the validation seeds (the tuning rule of RULES.md), or the
+    trainer's own validation starts (`GreedyValidation`, random, seeded by the agent seed),
+    for a study of the final phase's snapshots."""
     records = sorted((PROJECT_ROOT / "results" / "tuning").glob("**/*.json"))
     assert len(records) >= 20
     for path in records:
         record = json.loads(path.read_text())
         assert record["protocol"].startswith("random"), (path.name, record["protocol"])
+        if record["protocol"] == TRAINER_STARTS:  # what select_snapshot picks from
+            assert record["seeds"] == "each agent seed s: GreedyValidation seed [s, 5]", path
+            continue
         assert record["seeds"] == [11, 12, 13], (path.name, record["seeds"])

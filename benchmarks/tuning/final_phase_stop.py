@@ -21,11 +21,13 @@ check, reported and not judged: for the chosen P, how many of them keep the whol
 snapshot, and for each that does not, the validation figures of the snapshot kept against
 the whole budget's.
 
-    OMP_NUM_THREADS=1 nice -n 10 .venv/bin/python benchmarks/tuning/final_phase_stop.py \\
+    nice -n 10 .venv/bin/python benchmarks/tuning/final_phase_stop.py \\
         --seeds 0 1 2 3 4 --check-seeds 5 6 7 8 9 --workers 2 \\
         --out results/tuning/final_phase_stop.json
 
-Each training is one process (one torch thread), `--workers` at a time; the record is
+Each training is one process (one torch thread), `--workers` at a time, under the
+reproduction's floating-point pins (`mowerlib.reproduction.FLOATING_POINT_PINS`, which
+make the committed agents on any x86-64 machine); the record is
 written after every training, and a seed already in it is not trained again (a cut-short
 study resumes). A training's agent tensors are compared with the committed multi-seed agent
 of its seed (`results/multiseed/points/seed=<s>-*/agent/agent.pt`), where there is one.
@@ -138,8 +140,12 @@ def decide(rows: dict[int, dict]) -> dict:
 def main() -> int:
     sys.path.insert(0, str(ROOT))
     import json
+    import multiprocessing
 
+    from mowerlib.reproduction import pin_floating_point
     from mowerlib.results import write_json_atomic
+
+    pins = pin_floating_point()  # the reproduction's floating-point path: its agents
 
     def read_json(path: Path) -> dict:
         return json.loads(Path(path).read_text())
@@ -157,13 +163,18 @@ def main() -> int:
 
     def write() -> None:
         out = {"study": "final_phase_stop", "rule": __doc__.split("The rule, ")[1].split(
-               "\n\n")[0], "patiences": list(PATIENCES), "judged_seeds": list(JUDGED_SEEDS),
+               "\n\n")[0], "patiences": list(PATIENCES),
+               "protocol": "random_trainer_validation",
+               "seeds": "each agent seed s: GreedyValidation seed [s, 5]",
+               "judged_seeds": list(JUDGED_SEEDS),
                "command": "python benchmarks/tuning/final_phase_stop.py " + " ".join(
                    sys.argv[1:]),
+               "floating_point_pins": pins,
                "trainings": {str(s): rows[s] for s in sorted(rows)}, **decide(rows)}  # fmt: skip
         write_json_atomic(args.out, out)
 
-    with concurrent.futures.ProcessPoolExecutor(args.workers) as pool:
+    spawn = multiprocessing.get_context("spawn")  # each worker imports torch under the pins
+    with concurrent.futures.ProcessPoolExecutor(args.workers, mp_context=spawn) as pool:
         futures = {pool.submit(train_seed, s): s for s in todo}
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

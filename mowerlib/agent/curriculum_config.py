@@ -93,6 +93,13 @@ class CurriculumConfig:
     in the task's box) of the validation"""
     validation_every: int = 250
     """vector steps between two validations in the final phase"""
+    final_phase_patience: int | None = None
+    """end the final phase once the snapshot `select_snapshot` keeps has not changed over
+    this many validations in a row (`mowerlib.agent.validation.patience_stop`); None: the
+    final phase runs its whole budget. Needs `select_best_policy`. None by its rule: no
+    patience of 5–40 keeps the whole budget's snapshot on all of agent seeds 0–4 (seed 4's
+    is the 71st of 93, after the 24th had been kept for 45 validations),
+    results/tuning/final_phase_stop.json"""
     seed: int = 0
     """seeds the env; the learner is seeded by `dqn.seed`"""
 
@@ -167,6 +174,14 @@ class CurriculumConfig:
                 "perturb_readings perturbs an observation of readings only; with "
                 f"observation_commands={self.observation_commands} set it False (or the "
                 "commands to 0)"
+            )
+        if self.final_phase_patience is not None and (
+            not self.select_best_policy or self.final_phase_patience < 1
+        ):
+            raise ValueError(
+                "final_phase_patience counts validations of the kept snapshot: give an "
+                f"integer ≥ 1 with select_best_policy=True (or None), got "
+                f"{self.final_phase_patience!r} with select_best_policy={self.select_best_policy}"
             )
         if self.num_envs < 1 or self.return_window < 1:
             raise ValueError(

@@ -1,4 +1,5 @@
-"""Training logs: the per-episode CSV, the moving average that ends a phase, and Fig. 4."""
+"""Training logs: the per-episode CSV, the moving average that ends a phase, what the log says
+when a phase ends, and Fig. 4."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ __all__ = [
     "EPISODE_LOG_COLUMNS",
     "EpisodeLog",
     "MovingAverage",
+    "phase_end_message",
     "SUCCESS_THETA_DEG",
     "SUCCESS_X_M",
     "plot_training_curves",
@@ -33,6 +35,41 @@ EPISODE_LOG_COLUMNS = (
     "y_error_cm",
     "theta_error_deg",
 )
+
+
+def phase_end_message(
+    phase: int,
+    threshold: float,
+    reached: bool,
+    budget: int,
+    steps: int,
+    moving_average: float,
+    window: int,
+    patience: int | None = None,
+) -> str:
+    """What the log says when a phase ends: the threshold was reached, the kept snapshot
+    stayed the same for `patience` validations, or the budget ran out (plainly, when there
+    was a threshold to reach)."""
+    if patience is not None:
+        return (
+            f"phase {phase} ended after {steps:,} of its {budget:,} env steps: the kept "
+            f"snapshot has not changed over {patience} validations; moving average return "
+            f"{moving_average:.1f}"
+        )
+    if threshold == float("inf"):
+        return (
+            f"phase {phase} ended: its budget of {budget:,} env steps (no return threshold); "
+            f"moving average return {moving_average:.1f}"
+        )
+    if reached:
+        return (
+            f"phase {phase} ended: moving average return {moving_average:.1f} over {window} "
+            f"episodes reached the threshold {threshold:.1f} after {steps:,} env steps"
+        )
+    return (
+        f"phase {phase} ended: step budget of {budget:,} env steps exhausted; moving average "
+        f"return {moving_average:.1f} is BELOW the threshold {threshold:.1f}"
+    )
 
 
 class EpisodeLog:

@@ -17,11 +17,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mowerlib.agent.dqn import DoubleDQN, epsilon_at, lr_at
-from mowerlib.agent.logs import EpisodeLog, MovingAverage, write_episode_csv
+from mowerlib.agent.logs import EpisodeLog, MovingAverage, phase_end_message, write_episode_csv
 from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
-from mowerlib.agent.validation import GreedyValidation, select_snapshot
+from mowerlib.agent.validation import GreedyValidation, patience_stop, select_snapshot
 from mowerlib.core import DockingConfig, newest_reading, observation_size
 from mowerlib.geometry import Geometry
 
@@ -29,7 +29,6 @@ __all__ = [
     "CurriculumTrainer",
     "CurriculumResult",
     "PhaseRecord",
-    "phase_end_message",
     "store_transitions",
 ]
 
@@ -52,6 +51,7 @@ class PhaseRecord:
     moving_average: float  # at the end of the phase (NaN if no episode finished)
     reached_threshold: bool
     message: str
+    stopped_by_patience: bool = False  # the final phase ended by `final_phase_patience`
 
 
 @dataclass
@@ -96,33 +96,6 @@ class CurriculumResult:
             ],
             "selected": self.selected,
         }
-
-
-def phase_end_message(
-    phase: int,
-    threshold: float,
-    reached: bool,
-    budget: int,
-    steps: int,
-    moving_average: float,
-    window: int,
-) -> str:
-    """What the log says when a phase ends: the threshold was reached, or the budget ran
-    out (plainly, when there was a threshold to reach)."""
-    if threshold == float("inf"):
-        return (
-            f"phase {phase} ended: its budget of {budget:,} env steps (no return threshold); "
-            f"moving average return {moving_average:.1f}"
-        )
-    if reached:
-        return (
-            f"phase {phase} ended: moving average return {moving_average:.1f} over {window} "
-            f"episodes reached the threshold {threshold:.1f} after {steps:,} env steps"
-        )
-    return (
-        f"phase {phase} ended: step budget of {budget:,} env steps exhausted; moving average "
-        f"return {moving_average:.1f} is BELOW the threshold {threshold:.1f}"
-    )
 
 
 def store_transitions(
@@ -174,6 +147,7 @@ class _Phase:
     steps: int = 0
     episodes: int = 0
     reached: bool = False
+    stopped_by_patience: bool = False
     moving_average: float = float("nan")
 
 
@@ -269,7 +243,9 @@ class CurriculumTrainer:
             while phase.steps < phase.budget:
                 self.collect(phase)
                 self.update(phase)
-                self.validate(phase)
+                if self.validate(phase):
+                    phase.stopped_by_patience = True
+                    break
                 if phase.window.full:
                     phase.moving_average = phase.window.mean
                     if phase.moving_average >= phase.threshold:
@@ -334,29 +310,35 @@ class CurriculumTrainer:
         if self.callback is not None and (phase.steps // self.n) % self.callback_every == 0:
             self.callback(phase.number, self.env_steps, self.agent)
 
-    def validate(self, phase: _Phase) -> None:
+    def validate(self, phase: _Phase) -> bool:
         """In the final phase, every `validation_every` vector steps: the greedy policy on
-        the fixed validation starts, kept with its weights as a snapshot."""
+        the fixed validation starts, kept with its weights as a snapshot. True when the
+        phase is to end here by `final_phase_patience`."""
         if (
             self.validation is None
             or phase.number != self.n_phases
             or not self.learning
             or (phase.steps // self.n) % self.config.validation_every != 0
         ):
-            return
+            return False
         figures = self.validation.run(self.agent, phase.number)
         figures.update(phase=phase.number, env_steps=self.env_steps, updates=self.agent.n_updates)
         state = {k: v.clone() for k, v in self.agent.online.state_dict().items()}
         self.snapshots.append((figures, state))  # ~10 kB each
+        patience = self.config.final_phase_patience
+        if patience is None:
+            return False
+        return patience_stop([f for f, _ in self.snapshots], patience) == len(self.snapshots)
 
     def end_phase(self, phase: _Phase) -> None:
         """Record how the phase ended; write the episode log."""
         cfg = self.config
         if phase.window.count and not phase.window.full:
             phase.moving_average = phase.window.mean
+        patience = cfg.final_phase_patience if phase.stopped_by_patience else None
         message = phase_end_message(phase.number, phase.threshold, phase.reached, phase.budget,
                                     phase.steps, phase.moving_average,
-                                    cfg.return_window)  # fmt: skip
+                                    cfg.return_window, patience)  # fmt: skip
         log.info(message)
         if self.progress:
             self.bar.write(message)
@@ -366,6 +348,7 @@ class CurriculumTrainer:
             updates=self.agent.n_updates - phase.updates_before,
             wall_s=time.perf_counter() - phase.started_s, moving_average=phase.moving_average,
             reached_threshold=phase.reached, message=message,
+            stopped_by_patience=phase.stopped_by_patience,
         ))  # fmt: skip
         if self.log_csv is not None:
             write_episode_csv(Path(self.log_csv), self.episodes.columns())

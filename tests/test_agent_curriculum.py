@@ -315,6 +315,8 @@ def test_final_phase_patience_ends_the_phase_with_the_weights_it_would_have_kept
     assert len(stopped.snapshots) == n and stopped.env_steps < whole.env_steps
     record = stopped.phases[-1]
     assert record.stopped_by_patience and not whole.phases[-1].stopped_by_patience
+    assert stopped.summary()["phases"][-1]["stopped_by_patience"] is True
+    assert "stopped_by_patience" not in whole.summary()["phases"][-1]  # as before the option
     assert f"has not changed over {patience} validations" in record.message
     assert [f for f, _ in stopped.snapshots] == figures[:n]  # the same run up to the stop
     kept = whole.snapshots[select_snapshot(figures[:n])][1]

@@ -233,6 +233,7 @@ def test_an_agent_trained_with_dynamics_records_them_and_they_round_trip(tmp_pat
     assert main(["train", "--out", str(plain), "--phase-env-steps", "64", "--num-envs", "8",
                  "--quiet"]) == 0  # fmt: skip
     assert "train_dynamics" not in Policy.load(plain).training_config
+    assert "final_phase_patience" not in Policy.load(plain).training_config  # the same rule
     assert math.isclose(Policy.load(plain).training_config["dqn"]["tau"], 0.002)
 
 

@@ -97,8 +97,9 @@ def train(
         fig_path = Path(figure) if figure else None
     result = train_curriculum(cfg, docking_config, log_csv=log_path, progress=progress)
     training_config = dataclasses.asdict(cfg)
-    if cfg.train_dynamics is None:  # a record without the option stays as before it
-        del training_config["train_dynamics"]
+    for option in ("train_dynamics", "final_phase_patience"):
+        if training_config[option] is None:  # a record without the option stays as before it
+            del training_config[option]
     policy = Policy(
         result.agent.online,
         result.docking_config,

@@ -91,6 +91,7 @@ class CurriculumResult:
                 {
                     k: (None if isinstance(v, float) and not np.isfinite(v) else v)
                     for k, v in vars(p).items()
+                    if k != "stopped_by_patience" or v  # a phase without it, as before it
                 }  # fmt: skip
                 for p in self.phases
             ],

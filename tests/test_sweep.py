@@ -343,3 +343,25 @@ def test_agent_from_sweep_takes_the_agents_from_one_sweep_and_the_detectors_from
     spec["params"]["evaluate"]["agent_from_sweep"] = str(tmp_path / "nowhere")
     broken = run_in_process(tmp_path, spec, "out2")
     assert "agent_from_sweep" in json.dumps(broken["per_task"]) and broken["finished"] == 0
+
+
+def test_a_detector_stage_names_its_dataset_by_its_recipe_not_a_temporary_folder(tmp_path):
+    """The stage runs in a temporary folder renamed when it ends and deletes its images: its
+    records and checkpoint name the dataset by what makes it again, and the weights by the
+    stage folder's file (no `.tmp-` folder, which no longer exists, nor a random name)."""
+    import torch
+
+    spec = {"name": "det", "stages": ["detector"], "grid": {"seed": [3]},
+            "params": {"detector": {"style": "sim", "n": 30, "epochs": 1}}}  # fmt: skip
+    summary = run_in_process(tmp_path, spec)
+    assert summary["finished"] == 1
+    folder = tmp_path / "out" / "points" / point_id({"seed": 3}) / "detector"
+    dataset = {"style": "sim", "n": 30, "seed": 3, "kept": False}
+    evaluation = json.loads((folder / "detector_eval.json").read_text())
+    assert evaluation["data"] == dataset and evaluation["weights"] == "detector.pt"
+    record = json.loads((folder / "record.json").read_text())
+    assert record["figures"]["data"] == dataset and ".tmp-" not in json.dumps(record)
+    checkpoint = torch.load(folder / "detector.pt", weights_only=False)
+    assert checkpoint["data"] == dataset
+    assert sorted(p.name for p in folder.iterdir()) == ["detector.pt", "detector_eval.json",
+                                                        "record.json"]  # images deleted

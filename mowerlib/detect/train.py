@@ -212,8 +212,12 @@ def train_detector(
     train: DetectorTrainConfig | None = None,
     progress: bool = True,
     log_csv: str | Path | None = None,
+    data_record: Any = None,
 ) -> dict[str, Any]:
     """Train on `data`/train, keep the checkpoint with the lowest validation loss at `out`.
+
+    The checkpoint records `data` (relative to the repository), or `data_record` instead
+    when given (e.g. the recipe of a dataset made in a temporary folder and deleted).
 
     Returns the history (per-epoch train and val loss), the wall-clock time and whether the
     time budget stopped training early. The checkpoint is rewritten atomically after every
@@ -286,7 +290,8 @@ def train_detector(
                 losses = [{k: v for k, v in h.items() if k != "elapsed_s"} for h in history]
                 save_detector(out, _contiguous(model), {"train_config": dataclasses.asdict(train),
                                            "history": losses,
-                                           "data": repo_relative(data)})  # fmt: skip
+                                           "data": repo_relative(data) if data_record
+                                           is None else data_record})  # fmt: skip
             if out_of_time:
                 stopped_early = epoch + 1 < train.epochs
                 if stopped_early:

@@ -48,11 +48,15 @@ def stage_detector(point, params, inputs, out: Path) -> dict:
         make_dataset(style, n, data, seed, progress=False)
     train = dataclasses.replace(DetectorTrainConfig(), seed=seed, threads=1, **(
         {"epochs": int(params["epochs"])} if params.get("epochs") is not None else {}))
-    train_detector(data, out / "detector.pt", DetectorConfig(), train, progress=False)
+    # the record names the dataset by what makes it again, not by the stage's temporary
+    # folder (renamed when the stage ends; the images are deleted unless `keep_data`)
+    dataset = {"style": style, "n": n, "seed": seed, "kept": bool(params.get("keep_data"))}
+    train_detector(data, out / "detector.pt", DetectorConfig(), train, progress=False,
+                   data_record=dataset)  # fmt: skip
     detector = MarkerDetector.load(out / "detector.pt")
     size = (detector.config.image_width, detector.config.image_height)
     metrics = evaluate_detector(detector, load_split(data, "test", size))
-    metrics.update({"data": str(data), "split": "test", "weights": str(out / "detector.pt")})
+    metrics.update({"data": dataset, "split": "test", "weights": "detector.pt"})
     write_json_atomic(out / "detector_eval.json", metrics)
     if not params.get("keep_data", False):
         shutil.rmtree(data)  # thousands of images; the weights and the figures stay

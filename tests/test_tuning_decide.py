@@ -57,6 +57,25 @@ def test_the_committed_five_seed_records_keep_the_defaults(records, default, var
     assert verdict["figures"][default]["default"]["success_rate"] == 1.0
 
 
+def test_a_cheaper_variant_may_lose_at_most_its_margin_on_either_mae():
+    base = _rows("default", 1.0, 0.40, 1.0)
+    cheaper = lambda rows: decide.decide_cheaper(base + rows, "default", "v", 0.05)  # noqa: E731
+    assert cheaper(_rows("v", 1.0, 0.42, 1.05))["replaces_default"]  # +5 % on both: still in
+    assert not cheaper(_rows("v", 1.0, 0.43, 0.5))["replaces_default"]  # X +7.5 %
+    assert not cheaper(_rows("v", 1.0, 0.30, 1.06))["replaces_default"]  # θ +6 %
+    assert not cheaper(_rows("v", 0.999, 0.30, 0.5))["replaces_default"]  # one start fewer
+
+
+def test_the_shorter_final_phase_does_not_replace_the_default():
+    """results/tuning/final_phase_3m.json by its rule (RULES.md): X 7.8 % above, θ lower."""
+    record = json.loads((PROJECT_ROOT / "results" / "tuning" / "final_phase_3m.json").read_text())
+    verdict = decide.decide_cheaper(record["rows"], "default", "final 3M", 0.05)
+    assert not verdict["replaces_default"]
+    assert verdict["checks"] == {"success_not_lower": True, "mae_x_within_margin": False,
+                                 "mae_theta_within_margin": True}  # fmt: skip
+    assert round(verdict["ratios"]["mae_x"], 3) == 1.078
+
+
 def test_the_command_aware_agents_dock_every_plain_loop_start_the_default_ones_do_not():
     """What the command-aware agents were built for, reported beside the verdict (RECORDS.md):
     through the paper's plain loop every agent seed docks every start, in both worlds."""

@@ -5,6 +5,10 @@ replaces the default when, through the default loop, its success rate (mean over
 validation seeds) is not lower and its mean MAE X and MAE θ are both lower. Since
 sweeps/tuning_agent_five.yaml the rows must cover the same five agent seeds in both.
 
+A variant that costs less (`--cheaper MARGIN`, e.g. a shorter final phase): it replaces the
+default when its success rate is not lower and its MAE X and MAE θ are each at most MARGIN
+above the default's (the same pooling).
+
 Control-loop settings (`loop.py` records, `--loop`): a value replaces the default when, over
 the same five agents and validation seeds, its success rate is not lower, neither MAE is
 higher and at least one is lower. Rows are pooled from every record given, which must share
@@ -14,6 +18,8 @@ the field and the protocol (seeds, starts, detector, reality, other fields set).
         --default default --variant "no lr decay"
     python benchmarks/tuning/decide.py results/tuning/agent_defaults_perturbed_five.json \
         results/tuning/agent_defaults_no_lr_decay_five.json --variant "perturbed readings"
+    python benchmarks/tuning/decide.py results/tuning/final_phase_3m.json \
+        --variant "final 3M" --cheaper 0.05
     python benchmarks/tuning/decide.py --loop results/tuning/slow_zone_mode_agents_field.json \
         --default keep_steering --variant keep_curvature
     python benchmarks/tuning/decide.py --loop results/tuning/gate_jump_m_agents.json \
@@ -65,6 +71,23 @@ def decide(rows: list[dict], default: str, variant: str) -> dict:
     replaces = (v["success_rate"] >= d["success_rate"] and v["mae_x_cm"] < d["mae_x_cm"]
                 and v["mae_theta_deg"] < d["mae_theta_deg"])  # fmt: skip
     return {"figures": figures, "replaces_default": replaces}
+
+
+def decide_cheaper(rows: list[dict], default: str, variant: str, margin: float) -> dict:
+    """The rule for a variant that costs less (RULES.md, "A shorter final phase"): through
+    the default loop, success not lower and MAE X and MAE θ each at most `margin` (a
+    fraction, 0.05: 5 %) above the default's, over the same five agent seeds."""
+    verdict = decide(rows, default, variant)
+    d, v = verdict["figures"][default]["default"], verdict["figures"][variant]["default"]
+    checks = {
+        "success_not_lower": v["success_rate"] >= d["success_rate"],
+        "mae_x_within_margin": v["mae_x_cm"] <= (1 + margin) * d["mae_x_cm"],
+        "mae_theta_within_margin": v["mae_theta_deg"] <= (1 + margin) * d["mae_theta_deg"],
+    }
+    ratios = {"mae_x": v["mae_x_cm"] / d["mae_x_cm"],
+              "mae_theta": v["mae_theta_deg"] / d["mae_theta_deg"]}  # fmt: skip
+    return {"figures": verdict["figures"], "margin": margin, "ratios": ratios,
+            "checks": checks, "replaces_default": all(checks.values())}  # fmt: skip
 
 
 PROTOCOL_KEYS = ("protocol", "seeds", "n", "detector", "reality", "set")
@@ -159,12 +182,21 @@ def main() -> int:
     parser.add_argument("--default", default=None,
                         help="the default's family name (agents.py: 'default') or value")
     parser.add_argument("--variant", required=True, help="the variant's family name or value")
+    parser.add_argument("--cheaper", type=float, default=None, metavar="MARGIN",
+                        help="the rule for a variant that costs less: not lower success, MAE X "
+                        "and θ each at most MARGIN (0.05: 5 %%) above the default's")
     args = parser.parse_args()
     if args.loop:
         return _main_loop(args)
     args.default = args.default or "default"
     rows = [r for path in args.records for r in json.load(open(path))["rows"]]
-    verdict = decide(rows, args.default, args.variant)
+    if args.cheaper is not None:
+        verdict = decide_cheaper(rows, args.default, args.variant, args.cheaper)
+        ratios = verdict["ratios"]
+        print(f"MAE X ×{ratios['mae_x']:.3f}, MAE θ ×{ratios['mae_theta']:.3f} of the "
+              f"default's (margin {args.cheaper:.0%}); checks {verdict['checks']}")
+    else:
+        verdict = decide(rows, args.default, args.variant)
     for family, loops in verdict["figures"].items():
         for loop, f in loops.items():
             print(f"{family:>20} {loop:>7}: success {f['success_rate']:.4f}  MAE X "

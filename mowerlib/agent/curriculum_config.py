@@ -46,7 +46,8 @@ class CurriculumConfig:
     phase_max_env_steps: tuple[int, ...] = (2_500_000, 2_500_000, 2_500_000, 6_000_000)
     """env steps (summed over sub-envs) after which a phase ends even below its threshold;
     the final phase's budget is where the precision comes from (the best snapshots came
-    2–5M steps into it)"""
+    2–5M steps into it). Half of it (3M, the decay over it) does not replace it by its rule:
+    MAE X 7.8 % above (MAE θ 8.7 % below), results/tuning/final_phase_3m.json"""
     return_window: int = 1000
     """episodes in the moving average"""
     perturb_readings: bool = False

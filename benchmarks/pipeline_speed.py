@@ -19,7 +19,9 @@ Stages (each revision runs its own defaults):
   torch thread (what training uses) and, as `dqn_updates_2_threads`, on two (the measurement
   behind that choice);
 - `curriculum`: `mowerlib train` with every phase's budget cut to `--phase-env-steps`
-  (the same env steps, hence the same number of updates, on both);
+  (the same env steps, hence the same number of updates, on both); `curriculum_full`: the
+  whole default curriculum of each revision (its own budgets, thresholds and stop rule:
+  what notebook 02 runs), seed 0;
 - `detector_sim`, `detector_field`: `mowerlib detector train` with the revision's default
   recipe on a small dataset of each style (`--detector-images`, made once with the base's
   generator): the full recipe's time scales with the number of images;
@@ -112,6 +114,9 @@ def _stages(args: argparse.Namespace, work: Path, data: dict[str, Path]) -> dict
         "curriculum": lambda tree: [PY, "-m", "mowerlib.cli", "train", "--out",
                                     str(work / tree.name / "agent.pt"), "--phase-env-steps",
                                     str(args.phase_env_steps), "--quiet"],  # fmt: skip
+        "curriculum_full": lambda tree: [PY, "-m", "mowerlib.cli", "train", "--out",
+                                         str(work / tree.name / "agent-full.pt"),
+                                         "--quiet"],  # fmt: skip
         **{f"detector_{style}": (lambda tree, style=style: [
             PY, "-m", "mowerlib.cli", "detector", "train", "--data", str(data[style]),
             "--out", str(work / tree.name / f"detector-{style}.pt"), "--quiet"])

@@ -60,8 +60,6 @@ def _tensor_digest(state: dict) -> str:
 def train_seed(seed: int) -> dict:
     """One default curriculum of `seed` to its whole budget: every snapshot's figures, the
     kept one, and whether its tensors equal the committed multi-seed agent's."""
-    import torch
-
     from mowerlib.agent import CurriculumConfig, Policy
     from mowerlib.agent.curriculum import train_curriculum
     from mowerlib.agent.validation import select_snapshot
@@ -77,7 +75,6 @@ def train_seed(seed: int) -> dict:
     if committed:
         state = Policy.load(committed[0]).network.state_dict()
         same = _tensor_digest(state) == digest
-    torch.set_num_threads(1)
     final = result.phases[-1]
     return {
         "seed": seed, "wall_s": wall, "env_steps": result.env_steps, "updates": result.updates,

@@ -99,7 +99,7 @@ class CurriculumConfig:
     this many validations in a row (`mowerlib.agent.validation.patience_stop`); None: the
     final phase runs its whole budget. Needs `select_best_policy`. None by its rule: no
     patience of 5–40 keeps the whole budget's snapshot on all of agent seeds 0–4 (seed 4's
-    is the 71st of 93, after the 24th had been kept for 45 validations),
+    is the 72nd of 93, after the 25th had stayed the kept one over 45 validations),
     results/tuning/final_phase_stop.json"""
     seed: int = 0
     """seeds the env; the learner is seeded by `dqn.seed`"""

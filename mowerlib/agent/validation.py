@@ -136,8 +136,9 @@ def select_snapshot(figures: list[dict]) -> int:
 def patience_stop(figures: list[dict], patience: int) -> int | None:
     """How many validations the final phase runs under the patience rule: the first n at
     which the snapshot `select_snapshot` keeps among the first n has not changed over the
-    last `patience` validations (it was already kept after validation n − patience); None
-    when that never happens within `figures` (the phase runs its budget).
+    last `patience` validations (the same one kept after each of validations n − patience
+    … n; one kept before, replaced and kept again counts from its return); None when that
+    never happens within `figures` (the phase runs its budget).
 
     Stopping there changes no weights: the snapshots before the stop are the same, the
     learning-rate decay runs on the phase's budget either way, and the snapshot kept is the

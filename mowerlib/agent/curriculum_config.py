@@ -27,7 +27,9 @@ class CurriculumConfig:
     record and rule: benchmarks/tuning/RECORDS.md."""
 
     num_envs: int = 256
-    """sub-envs of the vector env stepped in lockstep"""
+    """sub-envs of the vector env stepped in lockstep (one update each step: one per 256 env
+    steps). 512 (half the updates, the same env steps) does not replace it by its rule: MAE θ
+    43 % above (MAE X equal), results/tuning/half_updates.json"""
     max_episode_steps: int = MAX_EPISODE_STEPS
     """time limit (a truncation, bootstrapped)"""
     start_x_m: tuple[float, float] | None = WIDE_START_BOX.x_m

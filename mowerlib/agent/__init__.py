@@ -97,9 +97,11 @@ def train(
         fig_path = Path(figure) if figure else None
     result = train_curriculum(cfg, docking_config, log_csv=log_path, progress=progress)
     training_config = dataclasses.asdict(cfg)
-    for option in ("train_dynamics", "final_phase_patience"):
+    for option in ("train_dynamics", "final_phase_patience", "dock_y_tolerance_m"):
         if training_config[option] is None:  # a record without the option stays as before it
             del training_config[option]
+    if not training_config["coast_at_line"]:
+        del training_config["coast_at_line"]
     policy = Policy(
         result.agent.online,
         result.docking_config,

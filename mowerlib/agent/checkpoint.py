@@ -57,6 +57,15 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _docking_plain(docking: DockingConfig) -> dict:
+    """`_plain` of a docking config, without the reward's training options left at None (a
+    checkpoint without them stays byte for byte as before they existed)."""
+    plain = _plain(docking)
+    if plain["reward"].get("dock_v_tolerance") is None:
+        del plain["reward"]["dock_v_tolerance"]
+    return plain
+
+
 def _tuples(value: Any) -> Any:
     if isinstance(value, list):
         return tuple(_tuples(v) for v in value)
@@ -69,7 +78,7 @@ def docking_config_from_dict(data: dict) -> DockingConfig:
     geometry = GeometryConfig(**data.pop("geometry"))
     reward = dict(data.pop("reward"))
     phases = tuple(CurriculumPhase(**p) for p in reward.pop("phases"))
-    reward_config = RewardConfig(phases=phases, **reward)
+    reward_config = RewardConfig(phases=phases, **{k: _tuples(v) for k, v in reward.items()})
     rest = {k: _tuples(v) for k, v in data.items()}
     return DockingConfig(geometry=geometry, reward=reward_config, **rest)
 
@@ -193,7 +202,7 @@ class Policy:
             "state_dict": {k: v.detach().clone() for k, v in self.network.state_dict().items()},
             "action_table": self.action_table.tolist(),
             "obs_size": self.obs_size,
-            "docking_config": _plain(self.docking_config),
+            "docking_config": _docking_plain(self.docking_config),
             "geometry_config": _plain(self.docking_config.geometry),
             "training_config": _plain(self.training_config),
             "training_summary": _plain(self.training_summary),

@@ -75,6 +75,16 @@ class CurriculumConfig:
     latency in training (`train_reality`) the command in flight is part of the state. 0 (the
     paper's) by its rule: through the default loop 99.93 % docked, MAE θ 0.89° against 100 %,
     0.76° (plain loop: 100 % against 78 %), results/tuning/observation_commands_dynamics.json"""
+    coast_at_line: bool = False
+    """with `train_reality`'s latency: an episode that reaches the line ends where the mower
+    comes to rest, the commands in flight still executed (through the same actuation model),
+    as the paper's stop rule leaves it (the stop is sent when the reading shows the line);
+    its final reading, reward and validation pose are the rest pose's. False: the episode
+    ends at the crossing (the paper's simulator)"""
+    dock_y_tolerance_m: float | None = None
+    """the docking bonus only for a stop at most this far past the line (on the readings' v,
+    `RewardConfig.dock_v_tolerance`); None: the paper's reward, which does not look at Y at
+    the end"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05
@@ -186,6 +196,18 @@ class CurriculumConfig:
                 f"integer ≥ 1 with select_best_policy=True (or None), got "
                 f"{self.final_phase_patience!r} with select_best_policy={self.select_best_policy}"
             )
+        if self.coast_at_line and (self.train_reality is None
+                                   or self.train_reality.latency_steps < 1
+                                   or self.train_dynamics is not None):  # fmt: skip
+            latency = None if self.train_reality is None else self.train_reality.latency_steps
+            raise ValueError(
+                "coast_at_line executes the commands in flight after the line: it needs "
+                f"train_reality with latency_steps ≥ 1 and no train_dynamics, got latency "
+                f"{latency} and train_dynamics {self.train_dynamics!r}"
+            )
+        if self.dock_y_tolerance_m is not None and not self.dock_y_tolerance_m > 0:
+            raise ValueError(f"dock_y_tolerance_m must be a distance > 0 m (or None), got "
+                             f"{self.dock_y_tolerance_m!r}")  # fmt: skip
         if self.num_envs < 1 or self.return_window < 1:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"

@@ -23,6 +23,7 @@ from mowerlib.agent.perturb import ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.agent.validation import GreedyValidation, patience_stop, select_snapshot
 from mowerlib.core import DockingConfig, newest_reading, observation_size
+from mowerlib.core.reward import dock_v_tolerance
 from mowerlib.geometry import Geometry
 
 __all__ = [
@@ -168,6 +169,10 @@ class CurriculumTrainer:
 
         cfg = self.config = config
         self.dqn = cfg.dqn
+        if cfg.dock_y_tolerance_m is not None:  # the reward's bonus only near the line
+            tolerance = dock_v_tolerance(Geometry(docking.geometry), cfg.dock_y_tolerance_m)
+            reward = dataclasses.replace(docking.reward, dock_v_tolerance=tolerance)
+            docking = dataclasses.replace(docking, reward=reward)
         self.task = docking  # what the result records; training may start from a wider box
         self.docking = dataclasses.replace(
             docking,
@@ -182,7 +187,7 @@ class CurriculumTrainer:
         self.venv = MowerDockingVectorEnv(
             num_envs=n, max_episode_steps=cfg.max_episode_steps, curriculum_phase=1,
             config=self.docking, reality=cfg.train_reality, dynamics=cfg.train_dynamics,
-            observation_commands=cfg.observation_commands,
+            observation_commands=cfg.observation_commands, coast_at_line=cfg.coast_at_line,
         )  # fmt: skip
         geometry = Geometry(self.docking.geometry)
         self.target_v = geometry.target_v
@@ -216,6 +221,7 @@ class CurriculumTrainer:
                 reality=cfg.train_reality,
                 dynamics=cfg.train_dynamics,
                 observation_commands=cfg.observation_commands,
+                coast_at_line=cfg.coast_at_line,
             )  # fmt: skip
             if cfg.select_best_policy
             else None

@@ -46,6 +46,7 @@ class GreedyValidation:
         reality: RealityConfig | None = None,
         dynamics: DynamicsRanges | None = None,
         observation_commands: int = 0,
+        coast_at_line: bool = False,
     ) -> None:
         rng = np.random.default_rng(seed)
         low, high = docking.start_low_high()
@@ -57,7 +58,8 @@ class GreedyValidation:
         self.max_episode_steps = max_episode_steps
         self.venv = MowerDockingVectorEnv(n_starts, max_episode_steps, config=docking,
                                           reality=reality, dynamics=dynamics,
-                                          observation_commands=observation_commands)  # fmt: skip
+                                          observation_commands=observation_commands,
+                                          coast_at_line=coast_at_line)  # fmt: skip
         # the actuation's and the dynamics' draws, the same in every run (common random
         # numbers)
         drawn = reality is not None or dynamics is not None

@@ -35,6 +35,7 @@ __all__ = [
     "REWARD_TERMS",
     "reward_terms",
     "curriculum_reward",
+    "dock_v_tolerance",
 ]
 
 
@@ -66,6 +67,11 @@ class RewardConfig:
     failure_penalty: float = (
         300.0  # ours (see module doc); exceeds the penalties of a slow approach
     )
+    dock_v_tolerance: tuple[float, float] | None = None
+    """ours, a training option: the bonus R also needs |v1 − v1⁰| and |v2 − v2⁰| below these
+    (the readings' v of a mower at rest at most so far past the line; set from metres by
+    `CurriculumConfig.dock_y_tolerance_m` through `dock_v_tolerance`); a stop beyond
+    them in the 2·c1 band is worth 0. None: the paper's (Y past the line does not count)"""
 
     def phase(self, curriculum_phase: int) -> CurriculumPhase:
         """The constants of phase 1..len(phases); a clear error for anything else."""
@@ -79,6 +85,14 @@ class RewardConfig:
                 f"curriculum_phase must be an integer in 1..{n}, got {curriculum_phase!r}"
             )
         return self.phases[int(curriculum_phase) - 1]
+
+
+def dock_v_tolerance(geometry, dy_m: float) -> tuple[float, float]:
+    """`RewardConfig.dock_v_tolerance` for a stop at most `dy_m` metres past the target:
+    how far each marker's v reading moves, (|Δv1|, |Δv2|), when the mower stands that far past
+    the target pose along Y (`geometry`: a `mowerlib.geometry.Geometry`)."""
+    past = geometry.marker_centers(geometry.target_pose + np.array([0.0, float(dy_m), 0.0]))[0]
+    return (abs(float(past[1]) - geometry.target_v[0]), abs(float(past[3]) - geometry.target_v[1]))
 
 
 def reward_terms(
@@ -97,6 +111,9 @@ def reward_terms(
     docked = end_kind == EndKind.DOCKED
     worst_u = ops.maximum(abs_u1, abs_u2)
     bonus = docked & (worst_u < phase.c1)
+    if config.dock_v_tolerance is not None:  # and at rest near enough the line (ours)
+        tol1, tol2 = config.dock_v_tolerance
+        bonus = bonus & (abs(v1 - target_v[0]) < tol1) & (abs(v2 - target_v[1]) < tol2)
     neutral = docked & (worst_u < 2 * phase.c1)  # includes `bonus`
     keep = 1.0 - neutral  # 1 where the penalty applies
     tracking = -config.tracking_weight * keep

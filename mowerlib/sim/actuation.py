@@ -26,7 +26,7 @@ import dataclasses
 import numpy as np
 
 from mowerlib.core.dynamics import DynamicsConfig, DynamicsRanges, apply_dynamics, initial_state
-from mowerlib.core.kinematics import arc_terms
+from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.core.ops import ARRAY
 from mowerlib.reality import RealityConfig, executed_velocity
 
@@ -59,6 +59,21 @@ class VectorActuation:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Send (v, ω) (N,) to every mower; the (chord, half turn, turn) each executes."""
         return arc_terms(*self.velocities(v, omega, rng), self.dt)
+
+    def coast(self, idx: np.ndarray, x: np.ndarray, y: np.ndarray, th: np.ndarray,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """Where the mowers `idx`, at poses (x, y, th) (arrays of len(idx)), come to rest when
+        a stop is sent now: each command still in flight executes, oldest first, through the
+        same model (gain errors, noise, deadband)."""
+        r, k = self.reality, len(idx)
+        for j in range(r.latency_steps):
+            z_v = rng.standard_normal(k) if r.velocity_noise else None
+            z_w = rng.standard_normal(k) if r.heading_rate_noise else None
+            v_cmd, w_cmd = self.flight_v[j, idx], self.flight_w[j, idx]
+            v, w = executed_velocity(v_cmd, w_cmd, self.gain_v[idx], self.gain_w[idx], r, z_v,
+                                     z_w, ARRAY)  # fmt: skip
+            x, y, th = advance(x, y, th, *arc_terms(v, w, self.dt))
+        return x, y, th
 
     def velocities(
         self, v: np.ndarray, omega: np.ndarray, rng: np.random.Generator

@@ -66,6 +66,10 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
 
     `observation_commands` = k: each observation also holds the last k commands sent
     (`mowerlib.core.task`; zeros at an episode's start), `observation_size(k)` numbers.
+
+    `coast_at_line` (with a `reality` of latency ≥ 1, no `dynamics`): an episode that reaches
+    the line ends where the mower comes to rest, the commands in flight executed
+    (`VectorActuation.coast`); the final reading, reward and pose are the rest pose's.
     """
 
     metadata = {
@@ -84,6 +88,7 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         reality: RealityConfig | None = None,
         dynamics: DynamicsConfig | DynamicsRanges | None = None,
         observation_commands: int = 0,
+        coast_at_line: bool = False,
     ) -> None:
         if not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -116,6 +121,10 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         )
         self.dynamics = dynamics
         self._dynamics = VectorDynamics(dynamics, self.num_envs) if dynamics is not None else None
+        if coast_at_line and (reality is None or reality.latency_steps < 1 or dynamics):
+            raise ValueError("coast_at_line executes the commands in flight after the line: "
+                             "give a reality with latency_steps ≥ 1 and no dynamics")  # fmt: skip
+        self.coast_at_line = bool(coast_at_line)
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         size = observation_size(observation_commands)
@@ -179,6 +188,13 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         x, y, th = advance(self._x, self._y, self._th, *arc)
         planar, in_view = self._read_planar(x, y, th)  # (4, N) rows u1, v1, u2, v2; (N,)
         end_kind, _ = step_end(x, y, th, in_view, cfg, self._target_y)
+        if self.coast_at_line:
+            docked = np.flatnonzero(end_kind == EndKind.DOCKED)
+            if len(docked):  # where they come to rest: the commands in flight still execute
+                x, y, th = x.copy(), y.copy(), th.copy()
+                x[docked], y[docked], th[docked] = self._actuation.coast(
+                    docked, x[docked], y[docked], th[docked], self.np_random)  # fmt: skip
+                planar[:, docked] = self._read_planar(x[docked], y[docked], th[docked])[0]
         terminated = end_kind != EndKind.RUNNING
         reward, terms = reward_terms(
             planar, end_kind, self._phase_params, self._target_v, cfg.reward

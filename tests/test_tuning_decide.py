@@ -15,8 +15,8 @@ decide = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(decide)
 
 
-def _rows(family, success, mae_x, mae_theta, seeds=(0, 1, 2, 3, 4)):
-    table = {"mae": {"x_cm": mae_x, "theta_deg": mae_theta},
+def _rows(family, success, mae_x, mae_theta, seeds=(0, 1, 2, 3, 4), mae_y=0.3):
+    table = {"mae": {"x_cm": mae_x, "y_cm": mae_y, "theta_deg": mae_theta},
              "max_abs": {"x_cm": 2 * mae_x, "theta_deg": 3 * mae_theta}}
     return [{"family": family, "agent_seed": s, "loop": loop,
              "per_seed": [{"success_rate": success, "table1": table}]}
@@ -155,3 +155,21 @@ def test_every_tuning_record_names_random_starts_from_the_validation_seeds():
             assert record["seeds"] == "each agent seed s: GreedyValidation seed [s, 5]", path
             continue
         assert record["seeds"] == [11, 12, 13], (path.name, record["seeds"])
+
+
+def test_a_plain_loop_variant_must_lower_mae_y_and_keep_x_and_theta_within_its_margin():
+    base = _rows("commands", 1.0, 0.40, 1.0, mae_y=4.0)
+    judge = lambda rows: decide.decide_plain_y(base + rows, "commands", "v", 0.05)  # noqa: E731
+    assert judge(_rows("v", 1.0, 0.42, 1.05, mae_y=1.5))["replaces_default"]
+    assert not judge(_rows("v", 1.0, 0.40, 1.0, mae_y=4.0))["replaces_default"]  # Y not lower
+    assert not judge(_rows("v", 1.0, 0.43, 1.0, mae_y=1.5))["replaces_default"]  # X +7.5 %
+    assert not judge(_rows("v", 0.999, 0.40, 1.0, mae_y=1.5))["replaces_default"]
+
+
+def test_coasting_at_the_line_replaces_the_command_aware_recipe_for_the_plain_loop():
+    """results/tuning/coast_at_line.json by its rule (RULES.md, "Coasting at the line")."""
+    record = json.loads((PROJECT_ROOT / "results" / "tuning" / "coast_at_line.json").read_text())
+    verdict = decide.decide_plain_y(record["rows"], "commands", "coast", 0.05)
+    assert verdict["replaces_default"], verdict["checks"]
+    plain = verdict["figures"]["coast"]["plain"]
+    assert plain["success_rate"] == 1.0 and 1.4 < plain["mae_y_cm"] < 1.6  # the stop rule's floor

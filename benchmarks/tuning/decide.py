@@ -7,7 +7,9 @@ sweeps/tuning_agent_five.yaml the rows must cover the same five agent seeds in b
 
 A variant that costs less (`--cheaper MARGIN`, e.g. a shorter final phase): it replaces the
 default when its success rate is not lower and its MAE X and MAE θ are each at most MARGIN
-above the default's (the same pooling).
+above the default's (the same pooling). A variant built for the paper's plain loop's Y error
+(`--plain-y MARGIN`, coasting at the line): through the plain loop, its success rate not
+lower, its MAE Y lower and its MAE X and MAE θ each at most MARGIN above the default's.
 
 Control-loop settings (`loop.py` records, `--loop`): a value replaces the default when, over
 the same five agents and validation seeds, its success rate is not lower, neither MAE is
@@ -20,6 +22,8 @@ the field and the protocol (seeds, starts, detector, reality, other fields set).
         results/tuning/agent_defaults_no_lr_decay_five.json --variant "perturbed readings"
     python benchmarks/tuning/decide.py results/tuning/final_phase_3m.json \
         --variant "final 3M" --cheaper 0.05
+    python benchmarks/tuning/decide.py results/tuning/coast_at_line.json \
+        --default commands --variant coast --plain-y 0.05
     python benchmarks/tuning/decide.py --loop results/tuning/slow_zone_mode_agents_field.json \
         --default keep_steering --variant keep_curvature
     python benchmarks/tuning/decide.py --loop results/tuning/gate_jump_m_agents.json \
@@ -53,8 +57,10 @@ def pooled(rows: list[dict], family: str, loop: str) -> dict:
 def _pooled_runs(runs: list[dict]) -> dict:
     """Success, mean MAE X and θ, worst X and θ over runs (one per agent and seed)."""
     cell = lambda row, col: [p["table1"][row][col] for p in runs]  # noqa: E731
+    has_y = all("y_cm" in p["table1"]["mae"] for p in runs)  # loop.py records: X and θ only
     return {"success_rate": float(np.mean([p["success_rate"] for p in runs])),
             "mae_x_cm": float(np.mean(cell("mae", "x_cm"))),
+            "mae_y_cm": float(np.mean(cell("mae", "y_cm"))) if has_y else float("nan"),
             "mae_theta_deg": float(np.mean(cell("mae", "theta_deg"))),
             "max_x_cm": float(np.max(cell("max_abs", "x_cm"))),
             "max_theta_deg": float(np.max(cell("max_abs", "theta_deg")))}  # fmt: skip
@@ -85,6 +91,24 @@ def decide_cheaper(rows: list[dict], default: str, variant: str, margin: float) 
         "mae_theta_within_margin": v["mae_theta_deg"] <= (1 + margin) * d["mae_theta_deg"],
     }
     ratios = {"mae_x": v["mae_x_cm"] / d["mae_x_cm"],
+              "mae_theta": v["mae_theta_deg"] / d["mae_theta_deg"]}  # fmt: skip
+    return {"figures": verdict["figures"], "margin": margin, "ratios": ratios,
+            "checks": checks, "replaces_default": all(checks.values())}  # fmt: skip
+
+
+def decide_plain_y(rows: list[dict], default: str, variant: str, margin: float) -> dict:
+    """The rule for a variant built for the paper's plain loop's Y error (RULES.md,
+    "Coasting at the line"): through the plain loop, success not lower, MAE Y lower, and MAE
+    X and MAE θ each at most `margin` above the default's, over the same five agent seeds."""
+    verdict = decide(rows, default, variant)
+    d, v = verdict["figures"][default]["plain"], verdict["figures"][variant]["plain"]
+    checks = {
+        "success_not_lower": v["success_rate"] >= d["success_rate"],
+        "mae_y_lower": v["mae_y_cm"] < d["mae_y_cm"],
+        "mae_x_within_margin": v["mae_x_cm"] <= (1 + margin) * d["mae_x_cm"],
+        "mae_theta_within_margin": v["mae_theta_deg"] <= (1 + margin) * d["mae_theta_deg"],
+    }
+    ratios = {"mae_x": v["mae_x_cm"] / d["mae_x_cm"], "mae_y": v["mae_y_cm"] / d["mae_y_cm"],
               "mae_theta": v["mae_theta_deg"] / d["mae_theta_deg"]}  # fmt: skip
     return {"figures": verdict["figures"], "margin": margin, "ratios": ratios,
             "checks": checks, "replaces_default": all(checks.values())}  # fmt: skip
@@ -185,12 +209,22 @@ def main() -> int:
     parser.add_argument("--cheaper", type=float, default=None, metavar="MARGIN",
                         help="the rule for a variant that costs less: not lower success, MAE X "
                         "and θ each at most MARGIN (0.05: 5 %%) above the default's")
+    parser.add_argument("--plain-y", type=float, default=None, metavar="MARGIN",
+                        help="the rule for a variant built for the plain loop's Y error: "
+                        "through the plain loop, not lower success, lower MAE Y, MAE X and θ "
+                        "each at most MARGIN above the default's")  # fmt: skip
     args = parser.parse_args()
     if args.loop:
         return _main_loop(args)
     args.default = args.default or "default"
     rows = [r for path in args.records for r in json.load(open(path))["rows"]]
-    if args.cheaper is not None:
+    if args.plain_y is not None:
+        verdict = decide_plain_y(rows, args.default, args.variant, args.plain_y)
+        ratios = verdict["ratios"]
+        print(f"plain loop: MAE X ×{ratios['mae_x']:.3f}, MAE Y ×{ratios['mae_y']:.3f}, MAE θ "
+              f"×{ratios['mae_theta']:.3f} of the default's (margin {args.plain_y:.0%}); "
+              f"checks {verdict['checks']}")  # fmt: skip
+    elif args.cheaper is not None:
         verdict = decide_cheaper(rows, args.default, args.variant, args.cheaper)
         ratios = verdict["ratios"]
         print(f"MAE X ×{ratios['mae_x']:.3f}, MAE θ ×{ratios['mae_theta']:.3f} of the "
@@ -200,7 +234,8 @@ def main() -> int:
     for family, loops in verdict["figures"].items():
         for loop, f in loops.items():
             print(f"{family:>20} {loop:>7}: success {f['success_rate']:.4f}  MAE X "
-                  f"{f['mae_x_cm']:.3f} cm  MAE θ {f['mae_theta_deg']:.3f}°  max X "
+                  f"{f['mae_x_cm']:.3f} cm  MAE Y {f['mae_y_cm']:.3f} cm  MAE θ "
+                  f"{f['mae_theta_deg']:.3f}°  max X "
                   f"{f['max_x_cm']:.2f} cm  max θ {f['max_theta_deg']:.2f}°")  # fmt: skip
     word = "replaces" if verdict["replaces_default"] else "does not replace"
     print(f"by the rule, {args.variant!r} {word} {args.default!r}")

@@ -138,19 +138,21 @@ def _claims():
     def lower(a, b, row):  # a's five-seed mean below b's in the θ cell of `row`
         return a["table1"][row]["theta_deg"]["mean"] < b["table1"][row]["theta_deg"]["mean"]
 
-    tc = json.loads((PROJECT_ROOT / "results" / "transfer_commands" / "summary.json").read_text())
+    tc = json.loads((PROJECT_ROOT / "results" / "transfer_coast" / "summary.json").read_text())
     plain_k = tc["worlds"]["kinematic"]["groups"]["controller=ddqn,loop=plain"]
-    default_m = tc["worlds"]["mujoco"]["groups"]["controller=ddqn,loop=default"]
+    plain_m = tc["worlds"]["mujoco"]["groups"]["controller=ddqn,loop=plain"]
     mean_k = {(r, c): plain_k["table1"][r][c]["mean"] for r, c in cells}
     commands = [
         (rd, "every seed docks every trial in the kinematic world",
          plain_k["success"]["per_seed"] == [1.0] * 5),
-        (rd, "with every X and θ cell's mean at or below the paper's",
-         all(mean_k[r, c] <= paper[r][c] for r, c in cells if c != "y_cm")),
-        (rd, "the Y cells are above it",
-         all(mean_k[r, "y_cm"] > paper[r]["y_cm"] for r in ("max_abs", "mae", "rmse"))),
-        (rd, "where the max X interval reaches above the paper's",
-         default_m["table1"]["max_abs"]["x_cm"]["ci_high"] > paper["max_abs"]["x_cm"]),
+        (rd, "with every X and θ cell's mean at or below the paper's and max Y too",
+         all(mean_k[r, c] <= paper[r][c] for r, c in cells if c != "y_cm")
+         and mean_k["max_abs", "y_cm"] <= paper["max_abs"]["y_cm"]),
+        (rd, "MAE and RMSE Y stay above it",
+         all(mean_k[r, "y_cm"] > paper[r]["y_cm"] for r in ("mae", "rmse"))
+         and 1.0 < mean_k["mae", "y_cm"] < 2.0),  # the stop rule's floor: 1-2 cm past the line
+        (rd, "its max θ above the paper's",
+         plain_m["table1"]["max_abs"]["theta_deg"]["mean"] > paper["max_abs"]["theta_deg"]),
     ]
     transfer = commands + [
         (rd, "every cell's 95 % interval stays at or below the paper's, as in the headline",

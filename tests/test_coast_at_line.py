@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from mowerlib.agent import DQNConfig, Policy, train
-from mowerlib.agent.checkpoint import _docking_plain, docking_config_from_dict
+from mowerlib.agent.checkpoint import CheckpointError, _docking_plain, docking_config_from_dict
 from mowerlib.agent.curriculum_config import CurriculumConfig
-from mowerlib.core import DockingConfig
+from mowerlib.core import DockingConfig, action_grid
+from mowerlib.core.config import DEFAULT_TURN_RATES_RAD_S
 from mowerlib.core.reward import dock_v_tolerance, reward_terms
 from mowerlib.core.task import EndKind
 from mowerlib.geometry import Geometry
@@ -107,3 +108,32 @@ def test_a_checkpoint_carries_the_options_and_stays_as_before_without_them(tmp_p
     assert "coast_at_line" not in default.training_config
     assert "dock_y_tolerance_m" not in default.training_config
     assert default.docking_config.reward.dock_v_tolerance is None
+
+
+def test_a_slower_slowest_speed_trains_an_agent_with_that_table(tmp_path):
+    speeds = (0.03, 0.05, 0.1, 0.2)
+    cfg = tiny(train_reality=REALITY_PRESETS["default"], observation_commands=1,
+               coast_at_line=True, speeds_m_s=speeds, max_episode_steps=60)  # fmt: skip
+    policy = Policy.load(train(tmp_path / "slow.pt", cfg, progress=False, figure="").checkpoint)
+    assert policy.docking_config.actions == action_grid(speeds, DEFAULT_TURN_RATES_RAD_S)
+    assert policy.n_actions == 28 and tuple(policy.training_config["speeds_m_s"]) == speeds
+    assert policy.network.n_actions == 28  # the network's head is the new table's
+    with pytest.raises(CheckpointError, match="28 actions"):  # an env of another table refuses
+        Policy.load(tmp_path / "slow.pt", docking_config=DockingConfig())
+    default = Policy.load(train(tmp_path / "plain.pt", tiny(), progress=False,
+                                figure="").checkpoint)  # fmt: skip
+    assert "speeds_m_s" not in default.training_config and default.n_actions == 21
+
+
+@pytest.mark.parametrize("speeds, message", [
+    ((0.1, 0.05), "in increasing order"), ((0.0, 0.1), "> 0 m/s"), ((), "forward speeds"),
+    ((0.05, 0.05, 0.1), "each once"),
+])  # fmt: skip
+def test_speeds_must_be_increasing_forward_speeds(speeds, message):
+    with pytest.raises(ValueError, match=message):
+        CurriculumConfig(speeds_m_s=speeds)
+
+
+def test_the_slowest_speed_must_move_the_mower_through_the_deadband():
+    with pytest.raises(ValueError, match=r"slowest, 0.02 m/s.*deadband of 0.02 m/s"):
+        CurriculumConfig(train_reality=REALITY_PRESETS["default"], speeds_m_s=(0.02, 0.1))

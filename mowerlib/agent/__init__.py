@@ -97,7 +97,8 @@ def train(
         fig_path = Path(figure) if figure else None
     result = train_curriculum(cfg, docking_config, log_csv=log_path, progress=progress)
     training_config = dataclasses.asdict(cfg)
-    for option in ("train_dynamics", "final_phase_patience", "dock_y_tolerance_m"):
+    options = ("train_dynamics", "final_phase_patience", "dock_y_tolerance_m", "speeds_m_s")
+    for option in options:
         if training_config[option] is None:  # a record without the option stays as before it
             del training_config[option]
     if not training_config["coast_at_line"]:

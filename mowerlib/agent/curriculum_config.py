@@ -85,6 +85,11 @@ class CurriculumConfig:
     """the docking bonus only for a stop at most this far past the line (on the readings' v,
     `RewardConfig.dock_v_tolerance`); None: the paper's reward, which does not look at Y at
     the end"""
+    speeds_m_s: tuple[float, ...] | None = None
+    """the action table's forward speeds, m/s, each with the docking config's steering rates
+    (`action_grid`); None: the docking config's table (0.05, 0.1, 0.2 m/s). The slowest speed
+    sets how close past the line the paper's stop rule can rest (one to two periods of it
+    with one period of latency)"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05
@@ -208,6 +213,18 @@ class CurriculumConfig:
         if self.dock_y_tolerance_m is not None and not self.dock_y_tolerance_m > 0:
             raise ValueError(f"dock_y_tolerance_m must be a distance > 0 m (or None), got "
                              f"{self.dock_y_tolerance_m!r}")  # fmt: skip
+        if self.speeds_m_s is not None:
+            speeds = tuple(self.speeds_m_s)
+            if (not speeds or not all(isinstance(v, (int, float)) and v > 0 for v in speeds)
+                    or list(speeds) != sorted(set(speeds))):  # fmt: skip
+                raise ValueError(f"speeds_m_s must be forward speeds > 0 m/s in increasing "
+                                 f"order, each once (e.g. [0.03, 0.05, 0.1, 0.2]), or None; "
+                                 f"got {self.speeds_m_s!r}")  # fmt: skip
+            deadband = 0.0 if self.train_reality is None else self.train_reality.deadband_m_s
+            if speeds[0] <= deadband:
+                raise ValueError(f"speeds_m_s's slowest, {speeds[0]} m/s, does not move the "
+                                 f"mower under train_reality's deadband of {deadband} m/s: "
+                                 f"give speeds above it")  # fmt: skip
         if self.num_envs < 1 or self.return_window < 1:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"

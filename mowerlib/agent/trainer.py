@@ -22,7 +22,7 @@ from mowerlib.agent.network import observation_normalization
 from mowerlib.agent.perturb import ReadingPerturbation
 from mowerlib.agent.replay import ReplayBuffer, mirror_permutation
 from mowerlib.agent.validation import GreedyValidation, patience_stop, select_snapshot
-from mowerlib.core import DockingConfig, newest_reading, observation_size
+from mowerlib.core import DockingConfig, action_grid, newest_reading, observation_size
 from mowerlib.core.reward import dock_v_tolerance
 from mowerlib.geometry import Geometry
 
@@ -173,6 +173,9 @@ class CurriculumTrainer:
             tolerance = dock_v_tolerance(Geometry(docking.geometry), cfg.dock_y_tolerance_m)
             reward = dataclasses.replace(docking.reward, dock_v_tolerance=tolerance)
             docking = dataclasses.replace(docking, reward=reward)
+        if cfg.speeds_m_s is not None:  # the same steering rates at other speeds
+            turn_rates = tuple(dict.fromkeys(float(w) for _, w in docking.actions))
+            docking = dataclasses.replace(docking, actions=action_grid(cfg.speeds_m_s, turn_rates))
         self.task = docking  # what the result records; training may start from a wider box
         self.docking = dataclasses.replace(
             docking,

@@ -1,6 +1,6 @@
 # Half the Double DQN updates (issue 25): 512 sub-envs instead of 256, one update per vector
 # step as before, so one update per 512 env steps; the validation every 125 vector steps
-# keeps its cadence in env steps (128,000). Agent seeds 0-4. The rule, written before these
+# keeps its cadence in env steps (64,000). Agent seeds 0-4. The rule, written before these
 # runs (benchmarks/tuning/RULES.md, "Half the updates"): the variant replaces the default
 # when, through the default loop with perfect readings under the default reality on
 # validation seeds 11-13 x 100 random starts, its success rate is not lower and its MAE X

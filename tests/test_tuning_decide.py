@@ -164,6 +164,12 @@ def test_a_plain_loop_variant_must_lower_mae_y_and_keep_x_and_theta_within_its_m
     assert not judge(_rows("v", 1.0, 0.40, 1.0, mae_y=4.0))["replaces_default"]  # Y not lower
     assert not judge(_rows("v", 1.0, 0.43, 1.0, mae_y=1.5))["replaces_default"]  # X +7.5 %
     assert not judge(_rows("v", 0.999, 0.40, 1.0, mae_y=1.5))["replaces_default"]
+    assert not judge(_rows("v", 1.0, 0.40, 1.06, mae_y=1.5))["replaces_default"]  # θ +6 %
+    no_y = _rows("v", 1.0, 0.40, 1.0)
+    for row in no_y:
+        row["per_seed"][0]["table1"]["mae"].pop("y_cm", None)  # the rows share one table
+    with pytest.raises(ValueError, match="family 'v'.*no MAE Y"):
+        judge(no_y)
 
 
 def test_coasting_at_the_line_replaces_the_command_aware_recipe_for_the_plain_loop():
@@ -173,3 +179,14 @@ def test_coasting_at_the_line_replaces_the_command_aware_recipe_for_the_plain_lo
     assert verdict["replaces_default"], verdict["checks"]
     plain = verdict["figures"]["coast"]["plain"]
     assert plain["success_rate"] == 1.0 and 1.4 < plain["mae_y_cm"] < 1.6  # the stop rule's floor
+
+
+def test_a_slower_slowest_speed_does_not_replace_the_coasting_recipe():
+    """results/tuning/slow_speed.json by its rule (RULES.md, "A slower slowest speed")."""
+    record = json.loads((PROJECT_ROOT / "results" / "tuning" / "slow_speed.json").read_text())
+    verdict = decide.decide_plain_y(record["rows"], "coast", "slow", 0.05)
+    assert not verdict["replaces_default"]
+    assert not verdict["checks"]["mae_y_lower"] and not verdict["checks"]["mae_x_within_margin"]
+    plain_y = {r["agent_seed"]: r["mean"]["mae.y_cm"] for r in record["rows"]
+               if r["family"] == "slow" and r["loop"] == "plain"}  # fmt: skip
+    assert sorted(s for s, y in plain_y.items() if y < 0.934) == [0, 1, 2, 4]  # the paper's

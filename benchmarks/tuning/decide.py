@@ -102,6 +102,11 @@ def decide_plain_y(rows: list[dict], default: str, variant: str, margin: float) 
     X and MAE θ each at most `margin` above the default's, over the same five agent seeds."""
     verdict = decide(rows, default, variant)
     d, v = verdict["figures"][default]["plain"], verdict["figures"][variant]["plain"]
+    for family, figures in ((default, d), (variant, v)):
+        if np.isnan(figures["mae_y_cm"]):
+            raise ValueError(f"family {family!r}'s plain-loop rows have no MAE Y (a loop.py "
+                             "record holds X and θ only): the rule needs agents.py "
+                             "rows")  # fmt: skip
     checks = {
         "success_not_lower": v["success_rate"] >= d["success_rate"],
         "mae_y_lower": v["mae_y_cm"] < d["mae_y_cm"],

@@ -82,14 +82,16 @@ class CurriculumConfig:
     its final reading, reward and validation pose are the rest pose's. False: the episode
     ends at the crossing (the paper's simulator)"""
     dock_y_tolerance_m: float | None = None
-    """the docking bonus only for a stop at most this far past the line (on the readings' v,
+    """the docking bonus only for a stop less than this far past the line (on the readings' v,
     `RewardConfig.dock_v_tolerance`); None: the paper's reward, which does not look at Y at
     the end"""
     speeds_m_s: tuple[float, ...] | None = None
     """the action table's forward speeds, m/s, each with the docking config's steering rates
     (`action_grid`); None: the docking config's table (0.05, 0.1, 0.2 m/s). The slowest speed
     sets how close past the line the paper's stop rule can rest (one to two periods of it
-    with one period of latency)"""
+    with one period of latency). (0.03, 0.05, 0.1, 0.2) with `dock_y_tolerance_m` 0.012 does
+    not replace the coasting recipe by its rule (four seeds of five reach MAE Y 0.9 cm, seed
+    3 6.0 cm): results/tuning/slow_speed.json"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05

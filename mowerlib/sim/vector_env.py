@@ -122,8 +122,10 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         self.dynamics = dynamics
         self._dynamics = VectorDynamics(dynamics, self.num_envs) if dynamics is not None else None
         if coast_at_line and (reality is None or reality.latency_steps < 1 or dynamics):
+            latency = None if reality is None else reality.latency_steps
             raise ValueError("coast_at_line executes the commands in flight after the line: "
-                             "give a reality with latency_steps ≥ 1 and no dynamics")  # fmt: skip
+                             "give a reality with latency_steps ≥ 1 and no dynamics, got "
+                             f"latency {latency} and dynamics {dynamics!r}")  # fmt: skip
         self.coast_at_line = bool(coast_at_line)
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)

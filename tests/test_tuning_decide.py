@@ -190,3 +190,16 @@ def test_a_slower_slowest_speed_does_not_replace_the_coasting_recipe():
     plain_y = {r["agent_seed"]: r["mean"]["mae.y_cm"] for r in record["rows"]
                if r["family"] == "slow" and r["loop"] == "plain"}  # fmt: skip
     assert sorted(s for s, y in plain_y.items() if y < 0.934) == [0, 1, 2, 4]  # the paper's
+
+
+def test_the_slowest_speed_in_place_of_0_05_does_not_replace_the_coasting_recipe():
+    """results/tuning/slow_speed_three.json by its rule (RULES.md, "The slowest speed in place
+    of 0.05 m/s")."""
+    record = json.loads((PROJECT_ROOT / "results" / "tuning" / "slow_speed_three.json").read_text())
+    verdict = decide.decide_plain_y(record["rows"], "coast", "slow3", 0.05)
+    assert not verdict["replaces_default"]
+    assert not any(verdict["checks"].values()), verdict["checks"]
+    plain = {r["agent_seed"]: r for r in record["rows"]
+             if r["family"] == "slow3" and r["loop"] == "plain"}  # fmt: skip
+    assert sorted(s for s, r in plain.items() if r["mean"]["mae.y_cm"] < 0.934) == [0, 1, 3]
+    assert sorted(s for s, r in plain.items() if r["success_rate"] < 1.0) == [2, 4]

@@ -88,10 +88,9 @@ class CurriculumConfig:
     speeds_m_s: tuple[float, ...] | None = None
     """the action table's forward speeds, m/s, each with the docking config's steering rates
     (`action_grid`); None: the docking config's table (0.05, 0.1, 0.2 m/s). The slowest speed
-    sets how close past the line the paper's stop rule can rest (one to two periods of it
-    with one period of latency). (0.03, 0.05, 0.1, 0.2) with `dock_y_tolerance_m` 0.012 does
-    not replace the coasting recipe by its rule (four seeds of five reach MAE Y 0.9 cm, seed
-    3 6.0 cm): results/tuning/slow_speed.json"""
+    sets how close past the line the paper's stop rule can rest (one to two periods of it).
+    Neither 0.03 beside 0.05 nor in its place replaces the coasting recipe by its rule (some
+    seeds learn worse policies): results/tuning/slow_speed.json, slow_speed_three.json"""
     dqn: DQNConfig = field(default_factory=DQNConfig)
     """the Double DQN learner"""
     observation_u_scale: float | None = 0.05

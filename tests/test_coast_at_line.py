@@ -126,8 +126,9 @@ def test_a_slower_slowest_speed_trains_an_agent_with_that_table(tmp_path):
 
 
 @pytest.mark.parametrize("speeds, message", [
-    ((0.1, 0.05), "in increasing order"), ((0.0, 0.1), "> 0 m/s"), ((), "forward speeds"),
-    ((0.05, 0.05, 0.1), "each once"),
+    ((0.1, 0.05), "must be in increasing order"), ((0.0, 0.1), r"> 0 m/s, got \[0\.0\]"),
+    ((), "an empty table"), ((0.05, 0.05, 0.1), "each speed once"),
+    ((True, 0.1), r"got \[True\]"), ((0.05, float("inf")), r"got \[inf\]"),
 ])  # fmt: skip
 def test_speeds_must_be_increasing_forward_speeds(speeds, message):
     with pytest.raises(ValueError, match=message):
@@ -135,5 +136,7 @@ def test_speeds_must_be_increasing_forward_speeds(speeds, message):
 
 
 def test_the_slowest_speed_must_move_the_mower_through_the_deadband():
-    with pytest.raises(ValueError, match=r"slowest, 0.02 m/s.*deadband of 0.02 m/s"):
-        CurriculumConfig(train_reality=REALITY_PRESETS["default"], speeds_m_s=(0.02, 0.1))
+    deadband = REALITY_PRESETS["default"].deadband_m_s
+    with pytest.raises(ValueError, match=rf"slowest, 0.019 m/s.*deadband of {deadband} m/s"):
+        CurriculumConfig(train_reality=REALITY_PRESETS["default"], speeds_m_s=(0.019, 0.1))
+    CurriculumConfig(train_reality=REALITY_PRESETS["default"], speeds_m_s=(deadband, 0.1))

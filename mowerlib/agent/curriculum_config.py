@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -215,21 +217,33 @@ class CurriculumConfig:
             raise ValueError(f"dock_y_tolerance_m must be a distance > 0 m (or None), got "
                              f"{self.dock_y_tolerance_m!r}")  # fmt: skip
         if self.speeds_m_s is not None:
-            speeds = tuple(self.speeds_m_s)
-            if (not speeds or not all(isinstance(v, (int, float)) and v > 0 for v in speeds)
-                    or list(speeds) != sorted(set(speeds))):  # fmt: skip
-                raise ValueError(f"speeds_m_s must be forward speeds > 0 m/s in increasing "
-                                 f"order, each once (e.g. [0.03, 0.05, 0.1, 0.2]), or None; "
-                                 f"got {self.speeds_m_s!r}")  # fmt: skip
-            deadband = 0.0 if self.train_reality is None else self.train_reality.deadband_m_s
-            if speeds[0] <= deadband:
-                raise ValueError(f"speeds_m_s's slowest, {speeds[0]} m/s, does not move the "
-                                 f"mower under train_reality's deadband of {deadband} m/s: "
-                                 f"give speeds above it")  # fmt: skip
+            _check_speeds(self.speeds_m_s, self.train_reality)
         if self.num_envs < 1 or self.return_window < 1:
             raise ValueError(
                 f"num_envs and return_window must be ≥ 1, got {self.num_envs}, {self.return_window}"
             )
+
+
+def _check_speeds(given, reality: RealityConfig | None) -> None:
+    """Refuse a `speeds_m_s` table that is not increasing finite forward speeds, each once,
+    the slowest at or above `reality`'s deadband (the actuation zeroes speeds below it)."""
+    speeds = tuple(given)
+    if not speeds:
+        raise ValueError("speeds_m_s must name at least one forward speed (e.g. [0.03, 0.1, "
+                         "0.2]) or be None; got an empty table")  # fmt: skip
+    bad = [v for v in speeds if isinstance(v, bool) or not isinstance(v, numbers.Real)
+           or not math.isfinite(v) or v <= 0]  # fmt: skip
+    if bad:
+        raise ValueError(f"speeds_m_s must be finite speeds > 0 m/s, got {bad!r} in {given!r}")
+    if len(set(speeds)) != len(speeds):
+        raise ValueError(f"speeds_m_s must name each speed once, got {given!r}")
+    if list(speeds) != sorted(speeds):
+        raise ValueError(f"speeds_m_s must be in increasing order, got {given!r}")
+    deadband = 0.0 if reality is None else reality.deadband_m_s
+    if speeds[0] < deadband:
+        raise ValueError(f"speeds_m_s's slowest, {speeds[0]} m/s, is below train_reality's "
+                         f"deadband of {deadband} m/s, which zeroes it: give speeds at or "
+                         f"above it")  # fmt: skip
 
 
 def parse_settings(texts: list[str]) -> dict[str, Any]:

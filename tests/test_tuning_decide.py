@@ -203,3 +203,18 @@ def test_the_slowest_speed_in_place_of_0_05_does_not_replace_the_coasting_recipe
              if r["family"] == "slow3" and r["loop"] == "plain"}  # fmt: skip
     assert sorted(s for s, r in plain.items() if r["mean"]["mae.y_cm"] < 0.934) == [0, 1, 3]
     assert sorted(s for s, r in plain.items() if r["success_rate"] < 1.0) == [2, 4]
+
+
+def test_drive_dynamics_with_the_command_aware_observation_do_not_replace_the_defaults():
+    """results/tuning/dynamics_commands_dynamics.json by its rule (RULES.md, "Drive dynamics
+    with the command-aware observation"): with dynamics the agent rule fails on both MAEs."""
+    path = PROJECT_ROOT / "results" / "tuning" / "dynamics_commands_dynamics.json"
+    record = json.loads(path.read_text())
+    assert record["dynamics"] == "mujoco-ranges"
+    verdict = decide.decide(record["rows"], "paper sim", "dyncmd")
+    assert not verdict["replaces_default"]
+    variant = verdict["figures"]["dyncmd"]["default"]
+    default = verdict["figures"]["paper sim"]["default"]
+    assert variant["success_rate"] >= default["success_rate"] == 1.0  # it docks, less precisely
+    assert variant["mae_theta_deg"] > default["mae_theta_deg"]
+    assert variant["mae_x_cm"] > default["mae_x_cm"]

@@ -68,10 +68,10 @@ class CurriculumConfig:
     train_dynamics: DynamicsRanges | None = None
     """train with drive dynamics drawn per mower and episode from these ranges
     (`mowerlib.core.dynamics`; preset `mujoco-ranges`: the MuJoCo mower's step responses,
-    never its docking trials, widened ×2); the validation draws from them too, so the
-    snapshot kept is the best on the plants it trains for. None: the ideal unicycle. Off:
-    on plants from the ranges 94 % docked, MAE θ 2.78° against 100 %, 0.75°, five agent
-    seeds, results/tuning/train_dynamics.json"""
+    never its docking trials, widened ×2); the validation draws from them too. None: the
+    ideal unicycle. Off: on plants from the ranges MAE θ 2.78° against 0.75°
+    (results/tuning/train_dynamics.json), 1.16° with the command in the observation and
+    the reality model (results/tuning/dynamics_commands_dynamics.json)"""
     observation_commands: int = 0
     """the last k commands sent beside the three readings (`mowerlib.core.task`): with a
     latency in training (`train_reality`) the command in flight is part of the state. 0 (the

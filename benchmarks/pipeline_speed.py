@@ -25,9 +25,6 @@ Stages (each revision runs its own defaults):
 - `detector_sim`, `detector_field`: `mowerlib detector train` with the revision's default
   recipe on a small dataset of each style (`--detector-images`, made once with the base's
   generator): the full recipe's time scales with the number of images;
-- `datasets`: notebook 01's four datasets made afresh (sim and field, `--dataset-images`
-  each, and their test sets of a fifth of that), as the revision's notebook makes them (one
-  after another before `ensure_datasets`, side by side since);
 - `test_collection`: `pytest --collect-only -q` over the revision's tests.
 """
 
@@ -79,31 +76,6 @@ print(n_updates / (time.perf_counter() - t0), n_updates / (time.process_time() -
 """
 
 
-DATASETS = r"""
-import shutil, sys
-from pathlib import Path
-
-if __name__ == "__main__":
-    out, n_train, n_test = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-    shutil.rmtree(out, ignore_errors=True)  # made, not reused
-    specs = {"sim": ("sim", n_train, out / "sim", 0), "field": ("field", n_train, out / "field", 0),
-             "sim_test": ("sim", n_test, out / "sim_test", 1000),
-             "field_test": ("field", n_test, out / "field_test", 1000)}
-    try:
-        from mowerlib.detect.dataset import ensure_datasets
-    except ImportError:  # an earlier revision: one after another, as its notebook 01 did
-        from mowerlib.detect.dataset import ensure_dataset
-        made = {k: ensure_dataset(*spec, progress=False) for k, spec in specs.items()}
-    else:
-        made = ensure_datasets(specs)
-    import hashlib  # the datasets' bytes (data.yaml names its folder): equal on both trees
-    digest = hashlib.sha256()
-    for path in sorted(p for p in out.rglob("*") if p.is_file() and p.name != "data.yaml"):
-        digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
-    print(sum(made.values()), digest.hexdigest())
-"""
-
-
 def _git(*args: str) -> str:
     return subprocess.run(["git", *args], cwd=ROOT, check=True, capture_output=True,
                           text=True).stdout.strip()  # fmt: skip
@@ -149,8 +121,6 @@ def _stages(args: argparse.Namespace, work: Path, data: dict[str, Path]) -> dict
             PY, "-m", "mowerlib.cli", "detector", "train", "--data", str(data[style]),
             "--out", str(work / tree.name / f"detector-{style}.pt"), "--quiet"])
            for style in ("sim", "field")},  # fmt: skip
-        "datasets": lambda tree: [PY, "-c", DATASETS, str(work / tree.name / "datasets"),
-                                  str(args.dataset_images), str(args.dataset_images // 5)],
         "test_collection": lambda tree: [PY, "-m", "pytest", "--collect-only", "-q",
                                          "-p", "no:cacheprovider", "tests"],  # fmt: skip
     }
@@ -163,8 +133,6 @@ def main() -> int:
     p.add_argument("--dqn-updates", type=int, default=2000)
     p.add_argument("--phase-env-steps", type=int, default=250_000)
     p.add_argument("--detector-images", type=int, default=600)
-    p.add_argument("--dataset-images", type=int, default=3000,
-                   help="`datasets`: images per training dataset (the test sets a fifth)")
     p.add_argument("--only", nargs="*", default=None, help="run only these stages")
     p.add_argument("--json", required=True)
     p.add_argument("--merge", action="store_true",
@@ -242,7 +210,6 @@ def main() -> int:
         "base": base_sha, "head": head_sha, "head_has_uncommitted_changes": dirty,
         "rounds": args.rounds, "dqn_updates": args.dqn_updates,
         "phase_env_steps": args.phase_env_steps, "detector_images": args.detector_images,
-        "dataset_images": args.dataset_images,
         "timing": "median over rounds of each stage's own process; ratio = base / head; each "
                   "stage names the command of the run that timed it",
         "cpus": os.cpu_count(), "stages": summary, "every_round": rounds,

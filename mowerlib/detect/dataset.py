@@ -9,10 +9,6 @@ child of the seed, so the test split shares no random stream with training.
 from __future__ import annotations
 
 import math
-import multiprocessing
-import os
-from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +28,6 @@ __all__ = [
     "render_labelled",
     "make_dataset",
     "ensure_dataset",
-    "ensure_datasets",
     "generator_fingerprint",
     "FieldPhotos",
     "make_field_photos",
@@ -250,61 +245,18 @@ def generator_fingerprint(
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def _is_current(style: str, n: int, out: Path, seed: int) -> bool:
-    """Whether `out` already holds the dataset of this style, size and seed, made by this
-    generator (`generator_fingerprint`). `data.yaml` is written last: a dataset cut short
-    has none, and is made again."""
-    from mowerlib.detect.labels import read_data_yaml
-
-    if not (out / "data.yaml").exists():
-        return False
-    meta = read_data_yaml(out)
-    same = (meta.get("style"), meta.get("n"), meta.get("seed")) == (style, n, seed)
-    return same and meta.get("generator") == generator_fingerprint()
-
-
 def ensure_dataset(style: str, n: int, out: str | Path, seed: int, progress: bool = True) -> bool:
     """Make the dataset unless `out` already holds one of the same style, size and seed.
 
     Returns True when it was (re)made. Generation is deterministic, so reuse is exact.
     """
+    from mowerlib.detect.labels import read_data_yaml
+
     out = Path(out)
-    if _is_current(style, n, out, seed):
-        return False
+    if (out / "data.yaml").exists():
+        meta = read_data_yaml(out)
+        same = (meta.get("style"), meta.get("n"), meta.get("seed")) == (style, n, seed)
+        if same and meta.get("generator") == generator_fingerprint():
+            return False
     make_dataset(style, n, out, seed, progress=progress)
     return True
-
-
-def ensure_datasets(
-    specs: Mapping[str, tuple[str, int, str | Path, int]], workers: int | None = None
-) -> dict[str, bool]:
-    """`ensure_dataset` for each of `specs` (name → (style, n, out, seed)), the datasets to
-    make spread over `workers` processes (None: one per CPU, at most one per dataset; 1: in
-    this process, one after another), largest first. Each dataset is made from its own seed
-    alone, so it is the same files, byte for byte, wherever it is made
-    (tests/test_dataset_parallel.py). Returns name → whether it was (re)made; a dataset that
-    fails raises its error after the others have finished."""
-    specs = {name: (style, int(n), Path(out), int(seed))
-             for name, (style, n, out, seed) in specs.items()}  # fmt: skip
-    outs = [spec[2].resolve() for spec in specs.values()]
-    if len(set(outs)) != len(outs):
-        raise ValueError(f"two datasets of {sorted(specs)} share a folder: "
-                         f"{sorted(map(str, outs))}")  # fmt: skip
-    todo = {name: spec for name, spec in specs.items() if not _is_current(*spec)}
-    if workers is not None and workers < 1:
-        raise ValueError(f"workers must be at least 1 (or None: one per CPU), got {workers}")
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    workers = min(workers or cpus or 1, max(len(todo), 1))
-    order = sorted(todo, key=lambda name: -todo[name][1])  # the largest first
-    if workers == 1:
-        for name in order:
-            make_dataset(*todo[name], progress=False)
-    else:
-        context = multiprocessing.get_context("spawn")  # no inherited thread pools
-        with ProcessPoolExecutor(workers, mp_context=context) as pool:
-            futures = {name: pool.submit(make_dataset, *todo[name], progress=False)
-                       for name in order}  # fmt: skip
-            wait(futures.values())
-            for future in futures.values():
-                future.result()  # the first failure, once every dataset has ended
-    return {name: name in todo for name in specs}

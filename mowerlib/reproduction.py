@@ -134,6 +134,11 @@ FLOATING_POINT_PINS = {
     "ONEDNN_MAX_CPU_ISA": "AVX2",  # oneDNN's convolutions: no AVX-512 kernels
     "OMP_NUM_THREADS": "2",  # a thread count changes the order of sums
     "MKL_NUM_THREADS": "2",
+    # OpenCV's own dispatch (the renderers' warps, resizes, colour conversions, JPEG): without
+    # it a CPU with AVX-512 renders other field frames, hence trains another field detector
+    # (epoch-1 loss 9.78693 against 9.78851 on an AVX-512 EPYC); its build dispatches these
+    # three above AVX2 (`cv2.getCPUFeaturesLine()`, opencv-python-headless 5.1.0.95)
+    "OPENCV_CPU_DISABLE": "AVX512-SKX,AVX512-CLX,AVX_VNNI",
 }
 """What decides the floating-point path of a reproduction, pinned to a level every x86-64 CPU
 of the last decade has, so weights come out the same byte for byte on another such machine."""
@@ -155,9 +160,9 @@ def machine_record() -> dict:
             if line.startswith("model name"):
                 model = line.split(":", 1)[1].strip()
                 break
-    probe = ("import json, torch; print(json.dumps({'capability': "
+    probe = ("import json, cv2, torch; print(json.dumps({'capability': "
              "torch.backends.cpu.get_cpu_capability(), 'threads': torch.get_num_threads(), "
-             "'torch': torch.__version__}))")
+             "'torch': torch.__version__, 'opencv_dispatch': cv2.getCPUFeaturesLine()}))")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True)  # fmt: skip
     torch_info = json.loads(out.stdout.strip().splitlines()[-1])

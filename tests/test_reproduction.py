@@ -111,3 +111,38 @@ def test_reproduction_pins_the_floating_point_path_and_records_the_machine(monke
     assert machine["torch"]["capability"] == "AVX2"
     assert machine["torch"]["threads"] == int(FLOATING_POINT_PINS["OMP_NUM_THREADS"])
     assert machine["pins"] == FLOATING_POINT_PINS and machine["cpu_model"] != "unknown"
+    # OpenCV dispatches nothing above AVX2 (a feature it would use is listed without "?")
+    above = [f for f in machine["torch"]["opencv_dispatch"].split()
+             if ("AVX512" in f or "VNNI" in f) and not f.endswith("?")]  # fmt: skip
+    assert above == [], machine["torch"]["opencv_dispatch"]
+
+
+# sha256 of a field dataset (6 frames, seed 5: images, labels, poses; not data.yaml, which
+# names its folder) rendered on the pinned path: the bytes an AVX2-only CPU renders, from
+# which the committed field detector was trained. On a CPU with AVX-512, OpenCV's own kernels
+# rendered other bytes (2cb7b8f8…) until OPENCV_CPU_DISABLE joined the pins.
+PINNED_FIELD_FRAMES_SHA256 = "9dc69a37272ddd4ac3822812867379c1a73b99b887536efad094762c460d1069"
+FIELD_FRAMES = r"""
+import hashlib, sys
+from pathlib import Path
+from mowerlib.detect.dataset import make_dataset
+out = Path(sys.argv[1])
+make_dataset("field", 6, out, 5, progress=False)
+digest = hashlib.sha256()
+for path in sorted(p for p in out.rglob("*") if p.is_file() and p.name != "data.yaml"):
+    digest.update(str(path.relative_to(out)).encode() + path.read_bytes())
+print(digest.hexdigest())
+"""
+
+
+def test_field_frames_on_the_pinned_path_are_the_reference_bytes(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from mowerlib.reproduction import FLOATING_POINT_PINS
+
+    env = {**os.environ, **FLOATING_POINT_PINS}
+    done = subprocess.run([sys.executable, "-c", FIELD_FRAMES, str(tmp_path / "frames")],
+                          env=env, capture_output=True, text=True, check=True)  # fmt: skip
+    assert done.stdout.strip().splitlines()[-1] == PINNED_FIELD_FRAMES_SHA256

@@ -61,9 +61,17 @@ def test_the_claim_over_seeds_is_the_summary():
 def test_the_mujoco_claim_over_seeds_is_its_summary():
     k, n = MUJOCO["seeds_at_or_below_paper_in_every_cell"], MUJOCO["n_seeds"]
     assert f"and {k} of {n} seeds at or below it in every cell" in " ".join(HEADLINE.split())
-    below = all(MUJOCO["table1"][r][c]["ci_high"] <= MUJOCO["table1"][r][c]["paper"]
-                for r in ("max_abs", "mae", "rmse") for c in ("x_cm", "y_cm", "theta_deg"))
-    assert ("every cell's 95 % interval at or below the paper's" in HEADLINE) == below
+    rows, cols = {"max_abs": "max", "mae": "MAE", "rmse": "RMSE"}, {"x_cm": "X", "y_cm": "Y",
+                                                                     "theta_deg": "θ"}  # fmt: skip
+    over = [f"{rows[r]} {cols[c]}'s" for r in rows for c in cols
+            if MUJOCO["table1"][r][c]["ci_high"] > MUJOCO["table1"][r][c]["paper"]]  # fmt: skip
+    claim = "every cell's 95 % interval at or below the paper's"
+    text = " ".join(HEADLINE.split())
+    assert claim in text
+    if over:  # the cells above named right after the claim
+        assert f"{claim} but {' and '.join(over)}" in text, over
+    else:
+        assert f"{claim} but" not in text
 
 
 MUJOCO = json.loads((PROJECT_ROOT / "results" / "mujoco" / "multiseed" / "summary.json")
@@ -166,7 +174,18 @@ def _claims():
         (rd, "in MuJoCo the P-controller is better on all three θ cells",
          all(lower(p_m, dq_m, row) for row in ("max_abs", "mae", "rmse"))),
     ]
-    return transfer + [
+    ms = json.loads((PROJECT_ROOT / "results" / "mujoco" / "multiseed" / "summary.json")
+                    .read_text())["table1"]  # fmt: skip
+    over = [(r, c) for r, c in cells if ms[r][c]["ci_high"] > paper[r][c]]
+    mujoco_multiseed = [
+        (rd, "every cell's 95 % interval at or below the paper's but max X's",
+         over == [("max_abs", "x_cm")]),
+        (mu, "at or below the paper's hardware figure but max X's", over == [("max_abs", "x_cm")]),
+        (mu, "its max θ", ms["max_abs"]["theta_deg"]["values"][0] <= paper["max_abs"]["theta_deg"]),
+        (mu, "just below the paper's 1.533°",
+         ms["mae"]["theta_deg"]["values"][3] < paper["mae"]["theta_deg"]),
+    ]
+    return transfer + mujoco_multiseed + [
         (ev, "the DDQN agent of seed 0 is at or below the paper's hardware figure in every cell",
          all(hw["at_or_below_paper"][r][c] for r, c in cells)),
         (ev, "at or below half of it in every cell (max θ", half == []),

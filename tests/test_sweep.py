@@ -102,6 +102,9 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     cells = summary["table1"]["mae"]["x_cm"]
     assert cells["ci_low"] <= cells["mean"] <= cells["ci_high"] and len(cells["values"]) == 2
     assert all(r["node"] and r["seconds"] > 0 for r in summary["per_task"])
+    from mowerlib.reproduction import FLOATING_POINT_PINS  # set by the command, for its workers
+
+    assert summary["floating_point_pins"] == FLOATING_POINT_PINS
     listening = summary["cluster"]["listening"]
     assert listening and all(a.startswith(LOOPBACK) for a in listening), listening
     rerun = subprocess.run(list(map(str, argv)), capture_output=True, text=True, timeout=900)

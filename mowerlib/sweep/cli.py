@@ -39,6 +39,11 @@ def add_sweep_arguments(parser) -> None:
     parser.add_argument("--network", choices=NETWORKS, default="loopback",
                         help="loopback (default): a local Ray in a namespace with only "
                              "127.0.0.1; host: the machine's network")
+    parser.add_argument("--no-pin", action="store_true",
+                        help="keep this machine's own floating-point path instead of "
+                             "mowerlib.reproduction.FLOATING_POINT_PINS (which `mowerlib "
+                             "reproduce` sets too): faster, but other weights than the "
+                             "committed records'")
     parser.add_argument("--quiet", action="store_true")  # fmt: skip
 
 
@@ -57,6 +62,10 @@ def loopback_command(argv: list[str]) -> list[str]:
 
 
 def main_sweep(args) -> int:
+    if not args.no_pin:  # before any worker starts: the namespace's, Ray's and the pools'
+        from mowerlib.reproduction import pin_floating_point
+
+        pin_floating_point()
     local_ray = args.address is None and not args.sequential
     if local_ray and args.network == "loopback" and os.environ.get(NETNS_ENV) != "1":
         cmd = loopback_command([sys.executable, "-m", "mowerlib.cli", "sweep", *_argv_of(args)])
@@ -86,4 +95,6 @@ def _argv_of(args) -> list[str]:
         argv += ["--num-cpus", str(args.num_cpus)]
     if args.quiet:
         argv.append("--quiet")
+    if args.no_pin:
+        argv.append("--no-pin")
     return argv

@@ -51,8 +51,16 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, address: str | None = None,
         cluster.update({"address": None, "nodes": [], "ray_used": False})
     bar.close()
     summary = summarise(spec, tasks, time.perf_counter() - t0, cluster)
+    summary["floating_point_pins"] = _pins()  # what this run's tasks computed under
     write_json_atomic(out / "summary.json", summary)
     return summary
+
+
+def _pins() -> dict[str, str | None]:
+    """This process's values of the reproduction's floating-point pins (None: not set)."""
+    from mowerlib.reproduction import FLOATING_POINT_PINS
+
+    return {name: os.environ.get(name) for name in FLOATING_POINT_PINS}
 
 
 def _progress(total: int, done: int, enabled: bool):
@@ -106,14 +114,17 @@ def _run_on_ray(spec: SweepSpec, tasks: list[SweepTask], address: str | None,
     import ray
 
     own = not ray.is_initialized()
+    # the pins set here reach every worker, a cluster's on other machines too
+    runtime_env = {"env_vars": {k: v for k, v in _pins().items() if v is not None}}
     if own:
         if address is None:  # a local Ray of our own, on loopback, stopped with the sweep
             ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),
-                     _node_ip_address="127.0.0.1",
+                     _node_ip_address="127.0.0.1", runtime_env=runtime_env,
                      include_dashboard=False, log_to_driver=False,
                      configure_logging=False)  # fmt: skip
         else:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
+            ray.init(address=address, runtime_env=runtime_env, log_to_driver=False,
+                     configure_logging=False)  # fmt: skip
     info = {"address": address or "local", "ray_used": True,
             "nodes": [n["NodeID"] for n in ray.nodes() if n["Alive"]]}
     try:

@@ -104,7 +104,9 @@ def test_local_ray_on_loopback_runs_the_smoke_sweep_and_resumes(tmp_path):
     assert all(r["node"] and r["seconds"] > 0 for r in summary["per_task"])
     from mowerlib.reproduction import FLOATING_POINT_PINS  # set by the command, for its workers
 
-    assert summary["floating_point_pins"] == FLOATING_POINT_PINS
+    assert summary["floating_point_pins"] == FLOATING_POINT_PINS  # every task's, in its worker
+    for record in out.glob("points/*/*/record.json"):
+        assert json.loads(record.read_text())["floating_point_pins"] == FLOATING_POINT_PINS
     listening = summary["cluster"]["listening"]
     assert listening and all(a.startswith(LOOPBACK) for a in listening), listening
     rerun = subprocess.run(list(map(str, argv)), capture_output=True, text=True, timeout=900)
@@ -368,3 +370,18 @@ def test_a_detector_stage_names_its_dataset_by_its_recipe_not_a_temporary_folder
     assert checkpoint["data"] == dataset
     assert sorted(p.name for p in folder.iterdir()) == ["detector.pt", "detector_eval.json",
                                                         "record.json"]  # images deleted
+
+
+def test_the_summary_names_the_pins_only_when_every_task_computed_under_the_same():
+    from types import SimpleNamespace
+
+    from mowerlib.sweep.runner import _task_pins
+
+    pinned, other = {"OMP_NUM_THREADS": "2"}, {"OMP_NUM_THREADS": None}
+    tasks = [SimpleNamespace(record={"floating_point_pins": pinned}) for _ in range(3)]
+    assert _task_pins(tasks) == pinned
+    resumed = [*tasks, SimpleNamespace(record={"floating_point_pins": other})]  # --no-pin
+    assert _task_pins(resumed) == "mixed"
+    older = [*tasks, SimpleNamespace(record={"figures": {}})]  # a record made before the field
+    assert _task_pins(older) == "mixed"
+    assert _task_pins([SimpleNamespace(record=None)]) == "mixed"  # nothing ran

@@ -51,7 +51,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, address: str | None = None,
         cluster.update({"address": None, "nodes": [], "ray_used": False})
     bar.close()
     summary = summarise(spec, tasks, time.perf_counter() - t0, cluster)
-    summary["floating_point_pins"] = _pins()  # what this run's tasks computed under
+    summary["floating_point_pins"] = _task_pins(tasks)
     write_json_atomic(out / "summary.json", summary)
     return summary
 
@@ -61,6 +61,14 @@ def _pins() -> dict[str, str | None]:
     from mowerlib.reproduction import FLOATING_POINT_PINS
 
     return {name: os.environ.get(name) for name in FLOATING_POINT_PINS}
+
+
+def _task_pins(tasks: list[SweepTask]) -> dict | str:
+    """The pins every finished task's record says it computed under, when they all agree;
+    else "mixed" (a resumed sweep's tasks under other pins, or records older than the field:
+    each task's record.json says)."""
+    seen = [t.record.get("floating_point_pins") for t in tasks if t.record is not None]
+    return seen[0] if seen and all(p == seen[0] and p is not None for p in seen) else "mixed"
 
 
 def _progress(total: int, done: int, enabled: bool):

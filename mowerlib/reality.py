@@ -42,7 +42,8 @@ from mowerlib.core.ops import SCALAR
 from mowerlib.geometry import GeometryConfig
 
 __all__ = ["RealityConfig", "REALITY_PRESETS", "load_reality", "SimulatedMower", "mounted_camera",
-           "placed_start", "executed_velocity", "add_image_noise"]  # fmt: skip
+           "placed_start", "executed_velocity", "add_image_noise",
+           "check_coast_at_line"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -112,6 +113,19 @@ def load_reality(spec: str | Path | RealityConfig) -> RealityConfig:
     if unknown:
         raise ValueError(f"reality file {path}: unknown fields {unknown}; known: {sorted(known)}")
     return RealityConfig(**data)
+
+
+def check_coast_at_line(reality: RealityConfig | None, dynamics, reality_name: str = "reality",
+                        dynamics_name: str = "dynamics") -> None:  # fmt: skip
+    """Refuse coasting at the line (the commands in flight executed after it: the vector env's
+    `coast_at_line`, `CurriculumConfig.coast_at_line`) without a latency to coast on, or with
+    drive dynamics (whose state the coast does not carry); the error names the caller's
+    fields."""
+    if reality is None or reality.latency_steps < 1 or dynamics is not None:
+        latency = None if reality is None else reality.latency_steps
+        raise ValueError(f"coast_at_line executes the commands in flight after the line: it "
+                         f"needs {reality_name} with latency_steps ≥ 1 and no {dynamics_name}, "
+                         f"got latency {latency} and {dynamics_name} {dynamics!r}")  # fmt: skip
 
 
 def add_image_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.ndarray:

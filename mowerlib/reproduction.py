@@ -22,8 +22,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["CHECKS", "Check", "FLOATING_POINT_PINS", "pin_floating_point", "machine_record",
-           "snapshot_records", "check_reproduction", "format_checks",
+__all__ = ["CHECKS", "Check", "FLOATING_POINT_PINS", "current_pins", "pin_floating_point",
+           "machine_record", "snapshot_records", "check_reproduction", "format_checks",
            "add_reproduce_arguments", "main_reproduce"]
 
 _ROWS = ("max_abs", "mae", "rmse")
@@ -144,6 +144,11 @@ FLOATING_POINT_PINS = {
 of the last decade has, so weights come out the same byte for byte on another such machine."""
 
 
+def current_pins(environ=os.environ) -> dict[str, str | None]:
+    """This process's values of FLOATING_POINT_PINS (None: not set)."""
+    return {name: environ.get(name) for name in FLOATING_POINT_PINS}
+
+
 def pin_floating_point(environ=os.environ) -> dict[str, str]:
     """Set FLOATING_POINT_PINS in `environ` (the notebook kernels inherit it); returns them."""
     environ.update(FLOATING_POINT_PINS)
@@ -167,7 +172,7 @@ def machine_record() -> dict:
                          check=True)  # fmt: skip
     torch_info = json.loads(out.stdout.strip().splitlines()[-1])
     return {"cpu_model": model, "logical_cpus": os.cpu_count(), "torch": torch_info,
-            "pins": {k: os.environ.get(k) for k in FLOATING_POINT_PINS}}  # fmt: skip
+            "pins": current_pins()}  # fmt: skip
 
 
 def add_reproduce_arguments(rep) -> None:

@@ -18,7 +18,7 @@ from mowerlib.agent.dqn import DQNConfig
 from mowerlib.agent.perturb import PerturbationConfig
 from mowerlib.core import MAX_EPISODE_STEPS, WIDE_START_BOX, observation_size
 from mowerlib.core.dynamics import DynamicsRanges, load_dynamics_ranges
-from mowerlib.reality import RealityConfig
+from mowerlib.reality import RealityConfig, check_coast_at_line
 
 __all__ = ["CurriculumConfig", "parse_settings"]
 
@@ -204,15 +204,9 @@ class CurriculumConfig:
                 f"integer ≥ 1 with select_best_policy=True (or None), got "
                 f"{self.final_phase_patience!r} with select_best_policy={self.select_best_policy}"
             )
-        if self.coast_at_line and (self.train_reality is None
-                                   or self.train_reality.latency_steps < 1
-                                   or self.train_dynamics is not None):  # fmt: skip
-            latency = None if self.train_reality is None else self.train_reality.latency_steps
-            raise ValueError(
-                "coast_at_line executes the commands in flight after the line: it needs "
-                f"train_reality with latency_steps ≥ 1 and no train_dynamics, got latency "
-                f"{latency} and train_dynamics {self.train_dynamics!r}"
-            )
+        if self.coast_at_line:
+            check_coast_at_line(self.train_reality, self.train_dynamics, "train_reality",
+                                "train_dynamics")  # fmt: skip
         if self.dock_y_tolerance_m is not None and not self.dock_y_tolerance_m > 0:
             raise ValueError(f"dock_y_tolerance_m must be a distance > 0 m (or None), got "
                              f"{self.dock_y_tolerance_m!r}")  # fmt: skip

@@ -38,7 +38,7 @@ from mowerlib.core import (
 from mowerlib.core.dynamics import DynamicsConfig, DynamicsRanges
 from mowerlib.core.kinematics import advance, arc_terms
 from mowerlib.geometry import Geometry
-from mowerlib.reality import RealityConfig
+from mowerlib.reality import RealityConfig, check_coast_at_line
 from mowerlib.sim.actuation import VectorActuation, VectorDynamics
 from mowerlib.sim.env import check_pose_option
 
@@ -121,11 +121,8 @@ class MowerDockingVectorEnv(CurriculumPhaseMixin, VectorEnv):
         )
         self.dynamics = dynamics
         self._dynamics = VectorDynamics(dynamics, self.num_envs) if dynamics is not None else None
-        if coast_at_line and (reality is None or reality.latency_steps < 1 or dynamics):
-            latency = None if reality is None else reality.latency_steps
-            raise ValueError("coast_at_line executes the commands in flight after the line: "
-                             "give a reality with latency_steps ≥ 1 and no dynamics, got "
-                             f"latency {latency} and dynamics {dynamics!r}")  # fmt: skip
+        if coast_at_line:
+            check_coast_at_line(reality, dynamics)
         self.coast_at_line = bool(coast_at_line)
         self.single_action_space = spaces.Discrete(len(table))
         self.action_space = batch_space(self.single_action_space, self.num_envs)

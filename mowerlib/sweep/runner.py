@@ -56,13 +56,6 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, address: str | None = None,
     return summary
 
 
-def _pins() -> dict[str, str | None]:
-    """This process's values of the reproduction's floating-point pins (None: not set)."""
-    from mowerlib.reproduction import FLOATING_POINT_PINS
-
-    return {name: os.environ.get(name) for name in FLOATING_POINT_PINS}
-
-
 def _task_pins(tasks: list[SweepTask]) -> dict | str:
     """The pins every finished task's record says it computed under, when they all agree;
     else "mixed" (a resumed sweep's tasks under other pins, or records older than the field:
@@ -123,7 +116,9 @@ def _run_on_ray(spec: SweepSpec, tasks: list[SweepTask], address: str | None,
 
     own = not ray.is_initialized()
     # the pins set here reach every worker, a cluster's on other machines too
-    runtime_env = {"env_vars": {k: v for k, v in _pins().items() if v is not None}}
+    from mowerlib.reproduction import current_pins
+
+    runtime_env = {"env_vars": {k: v for k, v in current_pins().items() if v is not None}}
     if own:
         if address is None:  # a local Ray of our own, on loopback, stopped with the sweep
             ray.init(address="local", num_cpus=num_cpus or os.cpu_count(),

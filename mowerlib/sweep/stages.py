@@ -13,6 +13,7 @@ import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+from mowerlib.reproduction import current_pins
 from mowerlib.results import repo_relative, to_jsonable, write_json_atomic
 from mowerlib.sweep.task import point_id
 
@@ -232,7 +233,7 @@ def run_task(stage: str, point: dict, params: dict, final_dir: str, inputs: dict
         record = {"stage": stage, "point": point, "status": "finished",
                   "seconds": round(time.perf_counter() - t0, 3), "node": _node(),
                   "host": socket.gethostname(), "pid": os.getpid(),
-                  "floating_point_pins": _pins(), "figures": figures}  # fmt: skip
+                  "floating_point_pins": current_pins(), "figures": figures}  # fmt: skip
         write_json_atomic(tmp / "record.json", record)
         if final.exists():  # a duplicate run of a retried task finished first
             shutil.rmtree(tmp)
@@ -242,13 +243,6 @@ def run_task(stage: str, point: dict, params: dict, final_dir: str, inputs: dict
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-
-
-def _pins() -> dict[str, str | None]:
-    """This worker's values of the reproduction's floating-point pins (None: not set)."""
-    from mowerlib.reproduction import FLOATING_POINT_PINS
-
-    return {name: os.environ.get(name) for name in FLOATING_POINT_PINS}
 
 
 def _node() -> str:
